@@ -1,0 +1,32 @@
+# State of the MAVLink link between this computer and the autopilot.
+
+# stamp = time of this report.
+std_msgs/Header header
+
+# true while heartbeats from the autopilot arrive within the watchdog timeout.
+bool connected
+
+# MAVLink system / component id of the autopilot [-].
+uint8 system_id
+uint8 component_id
+
+# MAV_AUTOPILOT and MAV_TYPE of the autopilot's heartbeat (MAVLink enums) [-].
+uint8 autopilot
+uint8 vehicle_type
+
+# Vehicle armed (MAV_MODE_FLAG_SAFETY_ARMED in the heartbeat).
+bool armed
+
+# Flight mode name as the autopilot reports it (e.g. STABILIZE), empty if unknown.
+string mode
+
+# Time since the last valid heartbeat from the autopilot [s].
+float32 seconds_since_heartbeat
+
+# Packets received, lost (sequence gaps) and undecodable (CRC / framing errors) [count].
+uint32 packets_received
+uint32 packets_lost
+uint32 packets_undecodable
+
+# MAVLink 2 message signing active on the link.
+bool signing_enabled
