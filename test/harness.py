@@ -184,7 +184,11 @@ class RosGraph:
             extra += ['-r', f'__node:={name}']
         if ros_args and extra:
             cmd += ['--ros-args'] + extra
-        label = name or exe
+        return self.start_cmd(cmd, name or exe, env=env)
+
+    def start_cmd(self, cmd, name, env=None):
+        """Start an arbitrary command (e.g. a test fixture script) in the graph's env."""
+        label = name
         idx = len(self.procs)
         out_path = self.log_dir / f'{idx:02d}_{label}.out'
         err_path = self.log_dir / f'{idx:02d}_{label}.err'

@@ -1,1 +1,3 @@
-"""EKF monocular V-SLAM with inverse-depth features and active search, and the camera capture node."""
+"""EKF monocular V-SLAM with inverse-depth features and active search, and the camera capture
+node.
+"""

@@ -1,0 +1,480 @@
+"""MAVLink link to the autopilot (and an optional ground link), without ROS.
+
+One reader thread owns both connections: it opens them (with back-off when a serial device
+has vanished, a TCP peer is gone or a port is busy), waits on their file descriptors with
+select(), parses every message, stamps it with ROS time (TimeSync) and hands it to the
+`on_message` callback immediately (no queueing, so the added latency is one parse). The same
+thread sends our HEARTBEAT, requests the streams with MAV_CMD_SET_MESSAGE_INTERVAL until they
+arrive (again after every reconnect, watchdog timeout and autopilot reboot), runs the
+heartbeat watchdog and forwards the autopilot's telemetry raw to the ground link.
+
+Sending from other threads (vision estimates, setpoints, commands) goes through `send()`,
+serialised by a lock.
+
+Bad input: bytes that are not MAVLink, CRC errors and truncated frames come out of pymavlink
+(robust parsing) as BAD_DATA and are counted; when signing is on, unsigned or wrongly signed
+frames are rejected by pymavlink and counted separately; frames from system ids other than
+the autopilot's are counted and dropped; unknown message ids are counted and dropped.
+"""
+import dataclasses
+import os
+import select
+import socket
+import threading
+import time
+
+os.environ.setdefault('MAVLINK20', '1')  # MAVLink 2 framing (must precede the import)
+
+from pymavlink import mavutil  # noqa: E402
+
+from .timesync import TimeSync  # noqa: E402
+
+DIALECT = 'ardupilotmega'
+mavutil.set_dialect(DIALECT)
+mavlink = mavutil.mavlink  # the ardupilotmega dialect module, MAVLink 2.0
+
+# Message ids the bridge can request (name -> id).
+STREAM_IDS = {
+    'ATTITUDE': mavlink.MAVLINK_MSG_ID_ATTITUDE,
+    'RAW_IMU': mavlink.MAVLINK_MSG_ID_RAW_IMU,
+    'SCALED_IMU': mavlink.MAVLINK_MSG_ID_SCALED_IMU,
+    'SCALED_PRESSURE': mavlink.MAVLINK_MSG_ID_SCALED_PRESSURE,
+    'RC_CHANNELS': mavlink.MAVLINK_MSG_ID_RC_CHANNELS,
+    'SERVO_OUTPUT_RAW': mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW,
+    'GLOBAL_POSITION_INT': mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+}
+
+SIGNATURE_REJECTED = 'Invalid signature'
+UNIX_EPOCH_USEC = 1e15  # [us] time_usec above this is UNIX time, not time since boot
+
+
+def load_signing_key(path):
+    """32-byte MAVLink 2 signing key from a file: raw 32 bytes, or 64 hex characters."""
+    with open(path, 'rb') as f:
+        data = f.read()
+    if len(data) == 32:
+        return data
+    text = data.strip()
+    try:
+        key = bytes.fromhex(text.decode('ascii'))
+    except (UnicodeDecodeError, ValueError):
+        key = b''
+    if len(key) != 32:
+        raise ValueError(f'signing key file {path} must hold 32 raw bytes or 64 hex digits')
+    return key
+
+
+@dataclasses.dataclass
+class LinkConfig:
+    url: str  # pymavlink connection string: /dev/ttyUSB0, udpin:host:port, tcp:host:port
+    baud: int = 57600  # [bit/s] serial links only
+    target_system: int = 1  # autopilot system id; 0 = lock on the first autopilot heartbeat
+    target_component: int = 1  # autopilot component id (MAV_COMP_ID_AUTOPILOT1)
+    source_system: int = 0  # our system id; 0 = the autopilot's
+    source_component: int = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER  # our component id
+    heartbeat_period: float = 1.0  # [s] our HEARTBEAT period
+    heartbeat_timeout: float = 3.0  # [s] watchdog: no autopilot heartbeat for this long
+    reconnect_min: float = 0.25  # [s] first back-off after a failed open / lost device
+    reconnect_max: float = 4.0  # [s] back-off cap
+    stream_rates: dict = dataclasses.field(default_factory=dict)  # msg id -> [Hz], <0 = off
+    stream_retry: float = 1.0  # [s] re-send a stream request until the stream arrives
+    signing_key: bytes = None  # 32-byte key; None = no signing
+    signing_link_id: int = 0  # MAVLink 2 signing link id
+    ground_url: str = ''  # optional ground link ('' = none)
+    ground_baud: int = 57600  # [bit/s] ground link serial baud
+    forward_ground_to_autopilot: bool = False  # forward ground traffic to the autopilot
+    select_timeout: float = 0.02  # [s] reader wake-up period when idle
+
+
+@dataclasses.dataclass
+class LinkState:
+    open: bool = False  # autopilot connection is open
+    connected: bool = False  # heartbeats arriving within the watchdog timeout
+    system_id: int = 0
+    component_id: int = 0
+    autopilot: int = 0  # MAV_AUTOPILOT of the heartbeat
+    vehicle_type: int = 0  # MAV_TYPE of the heartbeat
+    armed: bool = False
+    mode: str = ''
+    last_heartbeat: float = None  # [s, monotonic]
+    received: int = 0  # [count] valid messages from the autopilot
+    lost: int = 0  # [count] sequence gaps from the autopilot
+    undecodable: int = 0  # [count] BAD_DATA events (garbage runs, CRC, framing)
+    rejected_signature: int = 0  # [count] unsigned / wrongly signed frames dropped
+    foreign: int = 0  # [count] messages from other system ids, dropped
+    unknown: int = 0  # [count] frames with unknown message ids, dropped
+    reconnects: int = 0  # [count] successful (re)opens of the autopilot connection
+    reboots: int = 0  # [count] autopilot reboots detected from its boot time
+    ground_forwarded: int = 0  # [count] autopilot messages sent to the ground link
+    ground_dropped: int = 0  # [count] ground messages not forwarded to the autopilot
+    signing_enabled: bool = False
+
+    def seconds_since_heartbeat(self, now):
+        return float('inf') if self.last_heartbeat is None else now - self.last_heartbeat
+
+
+def _open(url, baud, source_system, source_component):
+    return mavutil.mavlink_connection(
+        url, baud=baud, source_system=source_system, source_component=source_component,
+        dialect=DIALECT, autoreconnect=False, retries=0, robust_parsing=True)
+
+
+def _is_tcp(conn):
+    return isinstance(conn, mavutil.mavtcp)
+
+
+class MavLink:
+    """Reader thread + send API. Callbacks run in the reader thread."""
+
+    def __init__(self, config, on_message=None, on_event=None, ros_clock=time.time,
+                 logger=None):
+        self.cfg = config
+        self.on_message = on_message or (lambda msg, stamp: None)
+        self.on_event = on_event or (lambda kind, detail: None)
+        self.ros_clock = ros_clock  # () -> ROS time [s]
+        self.log = logger or (lambda level, text: None)
+        self.sync = TimeSync()
+        self._state = LinkState(signing_enabled=config.signing_key is not None)
+        self._state_lock = threading.Lock()
+        self._send_lock = threading.Lock()
+        self._stop = threading.Event()
+        self._conn = None
+        self._ground = None
+        self._thread = None
+        self._sysid = config.target_system
+        self._last_seq = {}
+        self._next_heartbeat = 0.0
+        self._backoff = config.reconnect_min
+        self._next_open = 0.0
+        self._ground_next_open = 0.0
+        self._ground_backoff = config.reconnect_min
+        self._pending_streams = {}  # msg id -> last request time (monotonic) or None
+        self._stream_ok = set()
+        self._open_errors_logged = set()
+
+    # -- public API --------------------------------------------------------------------------
+    def start(self):
+        self._thread = threading.Thread(target=self._run, name='mavlink-reader', daemon=True)
+        self._thread.start()
+
+    def stop(self, timeout=2.0):
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout)
+        self._close('stopped')
+        if self._ground is not None:
+            try:
+                self._ground.close()
+            except Exception:  # noqa: BLE001 - closing a broken port must not raise
+                pass
+            self._ground = None
+
+    def state(self):
+        with self._state_lock:
+            return dataclasses.replace(self._state)
+
+    @property
+    def system_id(self):
+        return self._sysid
+
+    def send(self, name, *args, **kwargs):
+        """Send `name`_send(*args) on the autopilot link; False if the link is not open."""
+        with self._send_lock:
+            conn = self._conn
+            if conn is None:
+                return False
+            try:
+                getattr(conn.mav, name + '_send')(*args, **kwargs)
+                return True
+            except (OSError, socket.error) as e:
+                self.log('warn', f'send {name} failed: {e}')
+                return False
+
+    def command_long(self, command, *params):
+        p = list(params) + [0.0] * (7 - len(params))
+        return self.send('command_long', self._sysid or 0, self.cfg.target_component,
+                         command, 0, *p)
+
+    def mode_mapping(self):
+        """{mode name: custom_mode} for the autopilot's vehicle type ({} before a heartbeat)."""
+        st = self.state()
+        if not st.vehicle_type:
+            return {}
+        return mavutil.mode_mapping_byname(st.vehicle_type) or {}
+
+    def request_streams(self):
+        """Ask again for every configured stream (e.g. after a reboot)."""
+        self._pending_streams = {mid: None for mid in self.cfg.stream_rates}
+        self._stream_ok = set()
+
+    # -- reader thread -----------------------------------------------------------------------
+    def _run(self):
+        while not self._stop.is_set():
+            now = time.monotonic()
+            if self._conn is None and now >= self._next_open:
+                self._try_open(now)
+            if self.cfg.ground_url and self._ground is None and now >= self._ground_next_open:
+                self._try_open_ground(now)
+            fds = []
+            if self._conn is not None:
+                fds.append(self._conn.fd)
+            if self._ground is not None:
+                fds.append(self._ground.fd)
+            if not fds:
+                self._stop.wait(min(self.cfg.select_timeout, max(0.0, self._next_open - now)))
+                self._service(time.monotonic())
+                continue
+            try:
+                ready, _, _ = select.select(fds, [], [], self.cfg.select_timeout)
+            except (OSError, ValueError) as e:
+                self._close(f'select failed: {e}')
+                ready = []
+            rx = self.ros_clock()
+            if self._conn is not None and self._conn.fd in ready:
+                self._read_autopilot(rx)
+            if self._ground is not None and self._ground.fd in ready:
+                self._read_ground()
+            self._service(time.monotonic())
+
+    def _try_open(self, now):
+        src_sys = self.cfg.source_system or self._sysid or 1
+        try:
+            conn = _open(self.cfg.url, self.cfg.baud, src_sys, self.cfg.source_component)
+        except Exception as e:  # noqa: BLE001 - any open failure means "retry later"
+            key = type(e).__name__ + str(e)[:60]
+            if key not in self._open_errors_logged:
+                self._open_errors_logged.add(key)
+                self.log('warn', f'cannot open {self.cfg.url}: {e}; retrying with back-off')
+            self._next_open = now + self._backoff
+            self._backoff = min(self._backoff * 2.0, self.cfg.reconnect_max)
+            return
+        if self.cfg.signing_key is not None:
+            conn.setup_signing(self.cfg.signing_key, sign_outgoing=True,
+                               allow_unsigned_callback=lambda mav, msg_id: False,
+                               link_id=self.cfg.signing_link_id)
+        with self._send_lock:
+            self._conn = conn
+        self._backoff = self.cfg.reconnect_min
+        self._open_errors_logged.clear()
+        self._last_seq.clear()
+        self.request_streams()
+        self._next_heartbeat = 0.0
+        with self._state_lock:
+            self._state.open = True
+            self._state.reconnects += 1
+        self.log('info', f'opened {self.cfg.url}')
+        self.on_event('open', self.cfg.url)
+
+    def _try_open_ground(self, now):
+        try:
+            self._ground = _open(self.cfg.ground_url, self.cfg.ground_baud, 255, 0)
+            self._ground_backoff = self.cfg.reconnect_min
+            self.log('info', f'ground link {self.cfg.ground_url} open')
+        except Exception as e:  # noqa: BLE001
+            self._ground = None
+            self._ground_next_open = now + self._ground_backoff
+            self._ground_backoff = min(self._ground_backoff * 2.0, self.cfg.reconnect_max)
+            if self._ground_backoff >= self.cfg.reconnect_max:
+                self.log('warn', f'cannot open ground link {self.cfg.ground_url}: {e}')
+
+    def _close(self, reason):
+        with self._send_lock:
+            conn, self._conn = self._conn, None
+        if conn is None:
+            return
+        try:
+            conn.close()
+        except Exception:  # noqa: BLE001
+            pass
+        was_connected = False
+        with self._state_lock:
+            was_connected = self._state.connected
+            self._state.open = False
+            self._state.connected = False
+        now = time.monotonic()
+        self._next_open = now + self._backoff
+        self._backoff = min(self._backoff * 2.0, self.cfg.reconnect_max)
+        if not self._stop.is_set():
+            self.log('warn', f'link {self.cfg.url} lost ({reason}); reconnecting')
+        self.on_event('closed', reason)
+        if was_connected:
+            self.on_event('disconnected', reason)
+
+    def _read_autopilot(self, rx):
+        conn = self._conn
+        try:
+            if _is_tcp(conn):
+                # EOF on a TCP socket: select says readable, a peek returns nothing.
+                try:
+                    if conn.port.recv(1, socket.MSG_PEEK) == b'':
+                        self._close('TCP peer closed the connection')
+                        return
+                except BlockingIOError:
+                    return
+            for _ in range(500):  # bounded, so the service tasks still run under a flood
+                msg = conn.recv_msg()
+                if msg is None:
+                    break
+                self._handle(msg, rx)
+        except (OSError, socket.error, mavutil.mavlink.MAVError) as e:
+            self._close(str(e))
+        except Exception as e:  # noqa: BLE001 - e.g. serial.SerialException (device gone)
+            if type(e).__name__ == 'SerialException' or isinstance(e.__cause__, OSError):
+                self._close(str(e))
+            else:
+                raise
+
+    def _read_ground(self):
+        g = self._ground
+        try:
+            for _ in range(200):
+                msg = g.recv_msg()
+                if msg is None:
+                    break
+                if msg.get_type() == 'BAD_DATA':
+                    continue
+                if self.cfg.forward_ground_to_autopilot and self._conn is not None:
+                    with self._send_lock:
+                        if self._conn is not None:
+                            self._conn.write(msg.get_msgbuf())
+                else:
+                    with self._state_lock:
+                        self._state.ground_dropped += 1
+        except Exception as e:  # noqa: BLE001 - ground link trouble never stops the bridge
+            self.log('warn', f'ground link error: {e}; reopening')
+            try:
+                g.close()
+            except Exception:  # noqa: BLE001
+                pass
+            self._ground = None
+            self._ground_next_open = time.monotonic() + self._ground_backoff
+
+    def _handle(self, msg, rx):
+        mtype = msg.get_type()
+        if mtype == 'BAD_DATA':
+            reason = getattr(msg, 'reason', '')
+            with self._state_lock:
+                if SIGNATURE_REJECTED in str(reason):
+                    self._state.rejected_signature += 1
+                else:
+                    self._state.undecodable += 1
+            return
+        if msg.get_msgId() < 0 or mtype.startswith('UNKNOWN'):
+            with self._state_lock:
+                self._state.unknown += 1
+            return
+        src = msg.get_srcSystem()
+        comp = msg.get_srcComponent()
+        if self._sysid == 0:
+            if (mtype == 'HEARTBEAT' and msg.autopilot != mavlink.MAV_AUTOPILOT_INVALID
+                    and msg.type != mavlink.MAV_TYPE_GCS):
+                self._sysid = src
+                self.log('info', f'locked on autopilot system id {src}')
+                if self.cfg.source_system == 0:
+                    with self._send_lock:
+                        if self._conn is not None:
+                            self._conn.mav.srcSystem = src
+            else:
+                return
+        if src != self._sysid:
+            with self._state_lock:
+                self._state.foreign += 1
+            return
+        # Sequence gaps per (system, component) stream.
+        key = (src, comp)
+        seq = msg.get_seq()
+        last = self._last_seq.get(key)
+        lost = 0 if last is None else (seq - last - 1) % 256
+        self._last_seq[key] = seq
+        with self._state_lock:
+            self._state.received += 1
+            self._state.lost += lost
+        if self._ground is not None:
+            try:
+                self._ground.write(msg.get_msgbuf())
+                with self._state_lock:
+                    self._state.ground_forwarded += 1
+            except Exception:  # noqa: BLE001
+                pass
+        mid = msg.get_msgId()
+        if self._pending_streams.get(mid) is not None:  # requested at least once
+            self._pending_streams.pop(mid)
+            self._stream_ok.add(mid)
+        if mtype == 'HEARTBEAT' and comp == self.cfg.target_component:
+            self._heartbeat(msg)
+        stamp = self._stamp(msg, rx)
+        self.on_message(msg, stamp)
+
+    def _stamp(self, msg, rx):
+        boot = None
+        if msg.get_type() == 'SERVO_OUTPUT_RAW':
+            return rx  # its time_usec is 32-bit and wraps after 71 min: not a boot clock
+        if hasattr(msg, 'time_boot_ms'):
+            boot = msg.time_boot_ms * 1e-3
+        elif hasattr(msg, 'time_usec') and 0 < msg.time_usec < UNIX_EPOCH_USEC:
+            boot = msg.time_usec * 1e-6
+        if boot is None:
+            return rx
+        if self.sync.update(boot, rx):
+            with self._state_lock:
+                self._state.reboots += 1
+            self.log('warn', 'autopilot reboot detected (boot time went back); '
+                     're-requesting streams')
+            self.request_streams()
+            self.on_event('reboot', boot)
+        return self.sync.to_ros(boot, rx)
+
+    def _heartbeat(self, hb):
+        now = time.monotonic()
+        changed = False
+        with self._state_lock:
+            s = self._state
+            armed = bool(hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+            mode = mavutil.mode_string_v10(hb)
+            new = (True, hb.get_srcSystem(), hb.get_srcComponent(), hb.autopilot, hb.type,
+                   armed, mode)
+            old = (s.connected, s.system_id, s.component_id, s.autopilot, s.vehicle_type,
+                   s.armed, s.mode)
+            was_connected = s.connected
+            (s.connected, s.system_id, s.component_id, s.autopilot, s.vehicle_type,
+             s.armed, s.mode) = new
+            s.last_heartbeat = now
+            changed = new != old
+        if not was_connected:
+            self.log('info', f'autopilot {hb.get_srcSystem()}/{hb.get_srcComponent()} '
+                     'heartbeat received')
+            self.request_streams()
+            self.on_event('connected', None)
+        elif changed:
+            self.on_event('changed', None)
+
+    def _service(self, now):
+        conn = self._conn
+        if conn is None:
+            return
+        if now >= self._next_heartbeat:
+            self._next_heartbeat = now + self.cfg.heartbeat_period
+            self.send('heartbeat', mavlink.MAV_TYPE_ONBOARD_CONTROLLER,
+                      mavlink.MAV_AUTOPILOT_INVALID, 0, 0, mavlink.MAV_STATE_ACTIVE)
+        lost = False
+        with self._state_lock:
+            s = self._state
+            if s.connected and s.seconds_since_heartbeat(now) > self.cfg.heartbeat_timeout:
+                s.connected = False
+                lost = True
+        if lost:
+            self.log('warn', f'no heartbeat from the autopilot for '
+                     f'{self.cfg.heartbeat_timeout:.1f} s')
+            self.request_streams()
+            self.on_event('disconnected', 'heartbeat timeout')
+        if self._sysid == 0:
+            return
+        for mid, last in list(self._pending_streams.items()):
+            if last is None or now - last >= self.cfg.stream_retry:
+                rate = self.cfg.stream_rates[mid]
+                interval = -1.0 if rate <= 0 else 1e6 / rate
+                self.command_long(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, float(mid), interval)
+                if rate <= 0:
+                    self._pending_streams.pop(mid)  # nothing to wait for
+                else:
+                    self._pending_streams[mid] = now

@@ -1,0 +1,1 @@
+"""rosbag2 recording, replay and inspection without rosbag2, via the rosbags library."""

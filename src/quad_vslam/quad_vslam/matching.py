@@ -1,0 +1,93 @@
+"""Active search (thesis ch. 4): NCC template matching inside the innovation ellipse."""
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+
+@dataclass
+class Match:
+    uv: np.ndarray     # sub-pixel position of the template centre [px]
+    score: float       # TM_CCOEFF_NORMED peak [-]
+
+
+def search_box(uv, S, chi2, max_half):
+    """Half-sizes [px] of the box bounding the χ² ellipse νᵀS⁻¹ν ≤ chi2, clamped."""
+    hx = min(max_half, max(1.0, np.sqrt(chi2 * max(S[0, 0], 0.0))))
+    hy = min(max_half, max(1.0, np.sqrt(chi2 * max(S[1, 1], 0.0))))
+    return hx, hy
+
+
+def _parabola(lo, mid, hi):
+    den = lo - 2.0 * mid + hi
+    if den >= 0.0 or not np.isfinite(den):
+        return 0.0
+    off = 0.5 * (lo - hi) / den
+    return float(np.clip(off, -0.5, 0.5))
+
+
+def search(image, template, uv, S, chi2=5.991, min_score=0.80, max_half=60.0):
+    """Search `template` (odd square) around predicted pixel `uv` inside the χ² ellipse of S.
+
+    Returns a Match or None. The correlation peak is refined to sub-pixel precision with a
+    parabola through the peak and its neighbours along x and y.
+    """
+    th = template.shape[0] // 2
+    hx, hy = search_box(uv, S, chi2, max_half)
+    h, w = image.shape[:2]
+    x0 = int(np.floor(uv[0] - hx)) - th
+    x1 = int(np.ceil(uv[0] + hx)) + th + 1
+    y0 = int(np.floor(uv[1] - hy)) - th
+    y1 = int(np.ceil(uv[1] + hy)) + th + 1
+    x0, y0 = max(x0, 0), max(y0, 0)
+    x1, y1 = min(x1, w), min(y1, h)
+    if x1 - x0 < template.shape[1] or y1 - y0 < template.shape[0]:
+        return None
+    res = cv2.matchTemplate(image[y0:y1, x0:x1], template, cv2.TM_CCOEFF_NORMED)
+    res = np.nan_to_num(res, nan=-1.0, posinf=-1.0, neginf=-1.0)
+    # Mahalanobis mask: only positions inside the ellipse count
+    xs = np.arange(res.shape[1], dtype=float) + (x0 + th) - uv[0]
+    ys = np.arange(res.shape[0], dtype=float) + (y0 + th) - uv[1]
+    try:
+        Si = np.linalg.inv(S)
+    except np.linalg.LinAlgError:
+        return None
+    d2 = (Si[0, 0] * xs[None, :] ** 2 + 2.0 * Si[0, 1] * xs[None, :] * ys[:, None]
+          + Si[1, 1] * ys[:, None] ** 2)
+    masked = np.where(d2 <= chi2, res, -1.0)
+    j, i = np.unravel_index(int(np.argmax(masked)), masked.shape)
+    score = float(masked[j, i])
+    if score < min_score:
+        return None
+    dx = _parabola(res[j, i - 1], res[j, i], res[j, i + 1]) if 0 < i < res.shape[1] - 1 else 0.0
+    dy = _parabola(res[j - 1, i], res[j, i], res[j + 1, i]) if 0 < j < res.shape[0] - 1 else 0.0
+    return Match(np.array([x0 + th + i + dx, y0 + th + j + dy]), score)
+
+
+def extract_patch(image, uv, half):
+    """Square patch of side 2·half+1 centred on the rounded pixel, or None at the border."""
+    u, v = int(round(uv[0])), int(round(uv[1]))
+    h, w = image.shape[:2]
+    if u - half < 0 or v - half < 0 or u + half >= w or v + half >= h:
+        return None
+    return image[v - half:v + half + 1, u - half:u + half + 1].copy()
+
+
+def warp_patch(big_patch, A, half):
+    """Template of side 2·half+1 seen through the local affine map A (2×2) of the big patch.
+
+    big_patch is centred on the feature; A maps offsets in the first image to offsets in
+    the current one (the infinite homography's local linearisation).
+    """
+    c = big_patch.shape[0] // 2
+    try:
+        Ai = np.linalg.inv(A)
+    except np.linalg.LinAlgError:
+        return None
+    # destination (i, j) ← source c + Ai·((i, j) − half)
+    M = np.empty((2, 3))
+    M[:, :2] = Ai
+    M[:, 2] = c - Ai @ np.array([half, half], dtype=float)
+    size = 2 * half + 1
+    return cv2.warpAffine(big_patch, M, (size, size), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                          borderMode=cv2.BORDER_REPLICATE)

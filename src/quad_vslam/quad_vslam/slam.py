@@ -1,0 +1,532 @@
+"""EKF monocular V-SLAM with inverse-depth features and active search (thesis ch. 4).
+
+Frames:
+- W, the filter's world, is the camera frame at (re)initialisation, as in MonoSLAM: the
+  camera state starts at r = 0, q^WC = identity.
+- 'map' (ENU) is related to W by a fixed rotation q_map_W chosen at (re)initialisation and
+  by `align`: q_map_W = q_map_body ⊗ q_body_cam ⊗ (q^WC)⁻¹, so the reported base_link
+  attitude q_map_body = q_map_W ⊗ q^WC ⊗ q_cam_body starts at the given attitude (level,
+  zero yaw without an IMU; the IMU attitude after `align`).
+
+Loop per frame (thesis): predict → active search → EKF update with the matched features →
+map management → add features when too few are visible.
+"""
+from dataclasses import dataclass, field
+import time
+
+import cv2
+import numpy as np
+
+from . import features as feat
+from . import matching
+from . import measurement as meas
+from . import motion_model as mm
+from . import quaternion as quat
+
+INITIALIZING = 0
+TRACKING = 1
+LOST = 2
+
+# camera_optical (z forward, x right, y down) looking along base_link +x (FLU).
+R_BODY_CAM_FORWARD = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+Q_BODY_CAM_FORWARD = quat.from_rotation(R_BODY_CAM_FORWARD)
+
+
+@dataclass
+class VslamConfig:
+    max_features: int = 15          # features in the state at most [count]
+    min_visible: int = 5            # add features when fewer are predicted visible [count]
+    max_new_per_frame: int = 4      # features initialised per frame at most [count]
+    rho0: float = 0.1               # initial inverse depth [1/unit]
+    rho_var: float = 0.5            # initial inverse-depth variance σ_ρ² [1/unit²]
+    pixel_var: float = 0.25         # measurement noise R [px²]
+    sigma_a: float = 1.0            # linear acceleration noise [unit/s²]
+    sigma_alpha: float = 4.0        # angular acceleration noise [rad/s²]
+    init_v_std: float = 0.05        # initial velocity std [unit/s]
+    init_w_std: float = 0.05        # initial angular rate std [rad/s]
+    init_pose_var: float = 1e-12    # initial variance of r and q ("tiny") [unit², -]
+    patch_half: int = 10            # patch half size → 21×21 patches [px]
+    patch_warp: bool = True         # warp the patch by the predicted camera rotation
+    ncc_min: float = 0.80           # accept NCC peaks at or above [-]
+    chi2_search: float = 5.991      # search ellipse, 2 dof 95 % [-]
+    chi2_gate: float = 9.21         # innovation gate, 2 dof 99 % [-]
+    max_search_half: float = 50.0   # search box half size limit [px]
+    fail_score: float = 10.0        # score added when predicted visible and not found [-]
+    delete_attempts: int = 10       # search attempts before the match-ratio test [count]
+    delete_ratio: float = 0.5       # delete when matched / attempts falls below [-]
+    delete_consecutive: int = 6     # delete after this many failed searches in a row [count]
+    min_feature_distance: float = 25.0  # new features this far from predictions [px]
+    detect_quality: float = 0.02    # goodFeaturesToTrack quality level [-]
+    cartesian_conversion: bool = False  # convert to XYZ when the linearity index is small
+    linearity_threshold: float = 0.1    # Civera's L_d threshold [-]
+    lost_frames: int = 8            # frames with nothing matched before LOST [count]
+    nis_lost: float = 40.0          # mean NIS above this ... [-]
+    nis_lost_frames: int = 4        # ... for this many frames in a row → LOST [count]
+    # camera mounting: rotation of camera_optical in base_link, w-first [-]
+    q_body_cam: np.ndarray = field(default_factory=lambda: Q_BODY_CAM_FORWARD.copy())
+
+
+@dataclass(eq=False)
+class Feature:
+    fid: int                    # unique id
+    kind: int                   # 0 = inverse depth (6), 1 = Cartesian (3)
+    patch: np.ndarray           # 21×21 template from the first image
+    big: np.ndarray             # larger patch around it, for warping
+    rays0: np.ndarray           # world-frame rays of the centre and two offsets (3×3)
+    uv0: np.ndarray             # pixel when first seen [px]
+    score: float = 0.0          # thesis map-management score [-]
+    attempts: int = 0           # times predicted visible [count]
+    matches: int = 0            # times matched [count]
+    fails_in_row: int = 0       # consecutive failed searches [count]
+    offset: int = 0             # index of the first state element
+
+    @property
+    def dim(self):
+        return feat.XYZ_DIM if self.kind else feat.ID_DIM
+
+
+@dataclass
+class FrameDebug:
+    fids: np.ndarray            # ids of the features predicted visible
+    uv_pred: np.ndarray         # predicted pixels (K×2) [px]
+    S: np.ndarray               # innovation covariances (K×2×2) [px²]
+    matched: np.ndarray         # matched flags (K,)
+    uv_meas: np.ndarray         # measured pixels (K×2), NaN when not matched [px]
+    uv_new: np.ndarray          # pixels of newly added features (M×2) [px]
+
+
+@dataclass
+class FrameResult:
+    t: float                    # image time [s]
+    state: int                  # INITIALIZING / TRACKING / LOST
+    q_map_body: np.ndarray      # base_link attitude in map, w-first [-]
+    p_map: np.ndarray           # base_link (camera) position in map [filter units]
+    cov6: np.ndarray            # covariance of x y z (map) and small-angle attitude (map)
+    features_in_map: int = 0
+    features_predicted: int = 0
+    features_matched: int = 0
+    features_added: int = 0
+    features_removed: int = 0
+    mean_nis: float = 0.0
+    processing_time_ms: float = 0.0   # wall time inside feed_frame [ms]
+    reset_count: int = 0
+    debug: FrameDebug = None
+
+
+class Vslam:
+    """The filter. `feed_frame(t, image)` per image; `align`, `reset` as operations."""
+
+    def __init__(self, camera, config=None):
+        self.cfg = config or VslamConfig()
+        self.camera = camera
+        self.q_body_cam = quat.normalize(self.cfg.q_body_cam)
+        self.q_map_body0 = quat.IDENTITY.copy()
+        self.reset_count = -1
+        self._next_fid = 0
+        self.reset(quat.IDENTITY)
+
+    # -- operations ------------------------------------------------------------------------
+    def reset(self, q_map_body=None):
+        """Clean re-initialisation; the attitude is kept (or set from q_map_body, e.g. IMU)."""
+        if q_map_body is None:
+            q_map_body = self.attitude() if hasattr(self, 'x') else quat.IDENTITY
+        q_map_body = quat.normalize(q_map_body)
+        self.q_map_W = quat.mul(q_map_body, self.q_body_cam)
+        self.x = np.zeros(mm.CAM_DIM)
+        self.x[3] = 1.0
+        self.x[7:] = 2.2e-16      # thesis: v = ω ≈ 0
+        c = self.cfg
+        self.P = np.diag(np.concatenate([
+            np.full(7, c.init_pose_var), np.full(3, c.init_v_std ** 2),
+            np.full(3, c.init_w_std ** 2)]))
+        self.feats = []
+        self.t_prev = None
+        self.status = INITIALIZING
+        self.no_match_frames = 0
+        self.high_nis_frames = 0
+        self.reset_count += 1
+
+    def align(self, q_map_body):
+        """Make the current base_link attitude equal q_map_body (the thesis's keyboard step)."""
+        q_map_body = quat.normalize(q_map_body)
+        self.q_map_W = quat.mul(quat.mul(q_map_body, self.q_body_cam),
+                                quat.conj(self.x[3:7]))
+
+    def attitude(self):
+        """q_map_body (w-first) of the current state."""
+        q_map_cam = quat.mul(self.q_map_W, self.x[3:7])
+        return quat.normalize(quat.mul(q_map_cam, quat.conj(self.q_body_cam)))
+
+    def position(self):
+        return quat.to_rotation(self.q_map_W) @ self.x[0:3]
+
+    def pose_covariance(self):
+        """6×6 covariance: position (map) and small-angle attitude error (map frame) [rad²]."""
+        Rm = quat.to_rotation(self.q_map_W)
+        q = self.x[3:7]
+        # δθ_W = 2 vec(q_true ⊗ q⁻¹) → ∂δθ_W/∂q = 2 · rows 1..3 of M_R(q*)
+        Jq = 2.0 * quat.right_matrix(quat.conj(q))[1:]
+        J = np.zeros((6, 7))
+        J[:3, :3] = Rm
+        J[3:, 3:7] = Rm @ Jq
+        C = J @ self.P[:7, :7] @ J.T
+        return 0.5 * (C + C.T)
+
+    def map_points(self):
+        """Feature points in map (K×3) [filter units]; inverse-depth points with ρ ≤ 0 skipped."""
+        pts = []
+        for f in self.feats:
+            y = self.x[f.offset:f.offset + f.dim]
+            if f.kind:
+                pts.append(y.copy())
+            elif y[5] > 1e-6:
+                pts.append(y[:3] + feat.direction(y[3], y[4]) / y[5])
+        if not pts:
+            return np.zeros((0, 3))
+        return np.asarray(pts) @ quat.to_rotation(self.q_map_W).T
+
+    # -- the frame loop --------------------------------------------------------------------
+    def feed_frame(self, t, image, debug=False):
+        """Process one mono8 image taken at time t [s]; returns a FrameResult."""
+        t0 = time.perf_counter()
+        if image.ndim != 2 or image.dtype != np.uint8:
+            raise ValueError('feed_frame needs a mono8 (2-D uint8) image')
+        if image.shape != (self.camera.height, self.camera.width):
+            raise ValueError(f'image size {image.shape[1]}x{image.shape[0]} does not match the '
+                             f'camera model {self.camera.width}x{self.camera.height}')
+        if self.t_prev is not None and not t > self.t_prev:
+            raise ValueError(f'frame time {t} is not after the previous one {self.t_prev}')
+        c = self.cfg
+        res = FrameResult(t, self.status, None, None, None)
+        if self.t_prev is not None:
+            mm.predict(self.x, self.P, t - self.t_prev, c.sigma_a, c.sigma_alpha)
+        self.t_prev = t
+
+        # -- predict measurements and search ------------------------------------------------
+        vis, uvp, S, Hc, Hf, ok, uvm, nis = self._search(image)
+        n_vis = len(vis)
+        n_match = int(np.count_nonzero(ok))
+        res.features_predicted = n_vis
+        res.features_matched = n_match
+        if n_match:
+            res.mean_nis = float(np.mean(nis[ok]))
+            self._update([vis[i] for i in np.flatnonzero(ok)], uvm[ok], uvp[ok], Hc[ok],
+                         [Hf[i] for i in np.flatnonzero(ok)])
+
+        # -- map management ----------------------------------------------------------------
+        removed = 0
+        for k, f in enumerate(vis):
+            f.attempts += 1
+            if ok[k]:
+                f.matches += 1
+                f.fails_in_row = 0
+            else:
+                f.score += c.fail_score
+                f.fails_in_row += 1
+        bad = [f for f in self.feats
+               if f.fails_in_row >= c.delete_consecutive
+               or (f.attempts >= c.delete_attempts and f.matches < c.delete_ratio * f.attempts)]
+        if bad:
+            self._delete(bad)
+            removed += len(bad)
+        if c.cartesian_conversion:
+            self._convert_linear_features()
+
+        # -- divergence detection ----------------------------------------------------------
+        lost_reason = self._check_divergence(n_vis, n_match, res.mean_nis)
+        if lost_reason:
+            res.state = LOST
+            self.lost_reason = lost_reason
+            removed += len(self.feats)
+            self.reset()
+            self.t_prev = t
+            n_vis = 0
+        elif n_match:
+            self.status = TRACKING
+            res.state = TRACKING
+
+        # -- add features ------------------------------------------------------------------
+        visible_left = n_vis - sum(1 for f in bad if f in vis)
+        uv_new = np.zeros((0, 2))
+        if visible_left < c.min_visible or len(self.feats) < c.max_features:
+            keep_uv = uvp[[k for k, f in enumerate(vis) if f in self.feats]] if n_vis else \
+                np.zeros((0, 2))
+            uv_new, n_replaced = self._add_features(image, keep_uv, visible_left)
+            removed += n_replaced
+        res.features_added = len(uv_new)
+        res.features_removed = removed
+        res.features_in_map = len(self.feats)
+        res.q_map_body = self.attitude()
+        res.p_map = self.position()
+        res.cov6 = self.pose_covariance()
+        res.reset_count = self.reset_count
+        if debug:
+            res.debug = FrameDebug(np.array([f.fid for f in vis], dtype=int), uvp, S, ok, uvm,
+                                   uv_new)
+        res.processing_time_ms = (time.perf_counter() - t0) * 1e3
+        return res
+
+    # -- internals -------------------------------------------------------------------------
+    def _predict_all(self):
+        """Predictions for every feature: uv (N×2), valid, H_cam (N×2×13), list of H_feat."""
+        r = self.x[0:3]
+        q = self.x[3:7]
+        n = len(self.feats)
+        uv = np.zeros((n, 2))
+        valid = np.zeros(n, dtype=bool)
+        Hc = np.zeros((n, 2, 13))
+        Hf = [None] * n
+        for kind in (0, 1):
+            idx = [i for i, f in enumerate(self.feats) if f.kind == kind]
+            if not idx:
+                continue
+            d = feat.XYZ_DIM if kind else feat.ID_DIM
+            offs = np.array([self.feats[i].offset for i in idx])
+            Y = self.x[offs[:, None] + np.arange(d)[None, :]]
+            pr = meas.predict(self.camera, r, q, Y, cartesian=bool(kind))
+            uv[idx] = pr.uv
+            valid[idx] = pr.valid
+            Hc[idx] = pr.H_cam
+            for j, i in enumerate(idx):
+                Hf[i] = pr.H_feat[j]
+        return uv, valid, Hc, Hf
+
+    def _innovation_cov(self, feats, Hc, Hf):
+        """S_i = H_i P H_iᵀ + R for each feature (K×2×2), using only the non-zero blocks."""
+        k = len(feats)
+        S = np.empty((k, 2, 2))
+        P = self.P
+        Pcc = P[:7, :7]
+        Hc7 = Hc[:, :, :7]
+        S[:] = Hc7 @ Pcc @ Hc7.transpose(0, 2, 1)
+        for j, f in enumerate(feats):
+            sl = slice(f.offset, f.offset + f.dim)
+            cross = Hc7[j] @ P[:7, sl] @ Hf[j].T
+            S[j] += cross + cross.T + Hf[j] @ P[sl, sl] @ Hf[j].T
+        S[:, 0, 0] += self.cfg.pixel_var
+        S[:, 1, 1] += self.cfg.pixel_var
+        return S
+
+    def _templates(self, feats):
+        """Search templates, warped by the predicted rotation since first sight if needed."""
+        c = self.cfg
+        if not c.patch_warp:
+            return [f.patch for f in feats]
+        Rcw = quat.to_rotation(self.x[3:7]).T
+        rays = np.stack([f.rays0 for f in feats]) @ Rcw.T        # (K, 3, 3) camera frame
+        uv, _ = self.camera.project(rays.reshape(-1, 3))
+        uv = uv.reshape(-1, 3, 2)
+        out = []
+        for j, f in enumerate(feats):
+            A = np.column_stack([uv[j, 1] - uv[j, 0], uv[j, 2] - uv[j, 0]]) / 2.0
+            if np.all(np.isfinite(A)) and np.abs(A - np.eye(2)).max() > 0.04:
+                w = matching.warp_patch(f.big, A, c.patch_half)
+                out.append(f.patch if w is None else w)
+            else:
+                out.append(f.patch)
+        return out
+
+    def _search(self, image):
+        c = self.cfg
+        if not self.feats:
+            z = np.zeros((0, 2))
+            return [], z, np.zeros((0, 2, 2)), np.zeros((0, 2, 13)), [], np.zeros(0, bool), \
+                z, np.zeros(0)
+        uv, valid, Hc, Hf = self._predict_all()
+        # keep a patch-half margin so the template fits
+        m = c.patch_half
+        valid &= ((uv[:, 0] >= m) & (uv[:, 0] <= self.camera.width - 1 - m)
+                  & (uv[:, 1] >= m) & (uv[:, 1] <= self.camera.height - 1 - m))
+        idx = np.flatnonzero(valid)
+        vis = [self.feats[i] for i in idx]
+        uvp = uv[idx]
+        Hc = Hc[idx]
+        Hf = [Hf[i] for i in idx]
+        k = len(vis)
+        S = self._innovation_cov(vis, Hc, Hf) if k else np.zeros((0, 2, 2))
+        ok = np.zeros(k, dtype=bool)
+        uvm = np.full((k, 2), np.nan)
+        nis = np.zeros(k)
+        if k:
+            templates = self._templates(vis)
+            Sinv = np.linalg.inv(S)
+            for j in range(k):
+                mt = matching.search(image, templates[j], uvp[j], S[j], c.chi2_search,
+                                     c.ncc_min, c.max_search_half)
+                if mt is None:
+                    continue
+                nu = mt.uv - uvp[j]
+                d2 = float(nu @ Sinv[j] @ nu)
+                if d2 <= c.chi2_gate:
+                    ok[j] = True
+                    uvm[j] = mt.uv
+                    nis[j] = d2
+        return vis, uvp, S, Hc, Hf, ok, uvm, nis
+
+    def _update(self, feats, z, h, Hc, Hf):
+        """EKF update (eq. 4.1–4.6) with the matched features, Joseph form (expanded)."""
+        n = self.x.size
+        m = len(feats)
+        H = np.zeros((2 * m, n))
+        for j, f in enumerate(feats):
+            H[2 * j:2 * j + 2, :7] = Hc[j, :, :7]
+            H[2 * j:2 * j + 2, f.offset:f.offset + f.dim] = Hf[j]
+        nu = (z - h).ravel()
+        P = self.P
+        PHt = P @ H.T                                   # n × 2m
+        S = H @ PHt
+        S[np.diag_indices_from(S)] += self.cfg.pixel_var
+        try:
+            L = np.linalg.cholesky(S)
+        except np.linalg.LinAlgError:
+            return
+        # K = P Hᵀ S⁻¹ via the Cholesky factor
+        Kt = np.linalg.solve(L.T, np.linalg.solve(L, PHt.T))
+        K = Kt.T
+        self.x += K @ nu
+        # Joseph form (I − KH) P (I − KH)ᵀ + K R Kᵀ, expanded: P − K HP − (K HP)ᵀ + K S Kᵀ,
+        # which costs O(n² m) instead of O(n³).
+        KHP = K @ PHt.T
+        KSK = (K @ S) @ Kt
+        P -= KHP
+        P -= KHP.T
+        P += KSK
+        P += P.T
+        P *= 0.5
+        self._normalize_quaternion()
+
+    def _normalize_quaternion(self):
+        q = self.x[3:7]
+        J = quat.normalize_jacobian(q)
+        self.x[3:7] = q / np.linalg.norm(q)
+        P = self.P
+        P[3:7, :] = J @ P[3:7, :]
+        P[:, 3:7] = P[:, 3:7] @ J.T
+
+    def _reindex(self):
+        off = mm.CAM_DIM
+        for f in self.feats:
+            f.offset = off
+            off += f.dim
+
+    def _delete(self, feats):
+        drop = []
+        for f in feats:
+            drop.extend(range(f.offset, f.offset + f.dim))
+        keep = np.setdiff1d(np.arange(self.x.size), np.array(drop, dtype=int))
+        self.x = self.x[keep]
+        self.P = self.P[np.ix_(keep, keep)]
+        ids = {id(f) for f in feats}
+        self.feats = [f for f in self.feats if id(f) not in ids]
+        self._reindex()
+
+    def _convert_linear_features(self):
+        r = self.x[0:3]
+        for f in list(self.feats):
+            if f.kind:
+                continue
+            sl = slice(f.offset, f.offset + feat.ID_DIM)
+            y = self.x[sl]
+            if feat.linearity_index(y, self.P[sl, sl], r) >= self.cfg.linearity_threshold:
+                continue
+            p, J = feat.to_point(y)
+            n = self.x.size
+            # new state: replace the 6 rows/cols by 3 (Jacobian transform)
+            T = np.zeros((n - 3, n))
+            a = f.offset
+            T[:a, :a] = np.eye(a)
+            T[a:a + 3, a:a + 6] = J
+            T[a + 3:, a + 6:] = np.eye(n - a - 6)
+            x = np.concatenate([self.x[:a], p, self.x[a + 6:]])
+            self.P = T @ self.P @ T.T
+            self.x = x
+            f.kind = 1
+            self._reindex()
+
+    def _check_divergence(self, n_vis, n_match, mean_nis):
+        c = self.cfg
+        if not (np.all(np.isfinite(self.x)) and np.all(np.isfinite(self.P))):
+            return 'non-finite state or covariance'
+        if np.any(np.diag(self.P) < 0):
+            return 'covariance not positive semi-definite'
+        try:
+            eps = 1e-9 * max(1e-12, float(np.max(np.diag(self.P))))
+            np.linalg.cholesky(self.P + eps * np.eye(self.P.shape[0]))
+        except np.linalg.LinAlgError:
+            return 'covariance not positive semi-definite'
+        self.high_nis_frames = self.high_nis_frames + 1 if (n_match and mean_nis > c.nis_lost) \
+            else 0
+        if self.high_nis_frames >= c.nis_lost_frames:
+            return 'innovation statistics run away (NIS)'
+        if self.status == TRACKING:
+            self.no_match_frames = self.no_match_frames + 1 if n_match == 0 else 0
+            if self.no_match_frames >= c.lost_frames:
+                return 'all features lost'
+        return None
+
+    def _add_features(self, image, keep_uv, visible):
+        """Shi-Tomasi corners away from the predicted features; returns (pixels, replaced)."""
+        c = self.cfg
+        free = c.max_features - len(self.feats)
+        want = c.max_new_per_frame if visible < c.min_visible else min(free, 2)
+        want = min(want, c.max_new_per_frame)
+        if want <= 0:
+            return np.zeros((0, 2)), 0
+        big_half = 2 * c.patch_half
+        h, w = image.shape
+        mask = np.zeros((h, w), np.uint8)
+        mask[big_half + 1:h - big_half - 1, big_half + 1:w - big_half - 1] = 255
+        rad = int(round(c.min_feature_distance))
+        for u, v in keep_uv:
+            cv2.circle(mask, (int(round(u)), int(round(v))), rad, 0, -1)
+        corners = cv2.goodFeaturesToTrack(image, want, c.detect_quality, c.min_feature_distance,
+                                          mask=mask, blockSize=5)
+        if corners is None:
+            return np.zeros((0, 2)), 0
+        corners = corners.reshape(-1, 2).astype(float)
+        # corners need texture: reject flat patches
+        n_need = len(corners) - max(0, c.max_features - len(self.feats))
+        replaced = 0
+        if n_need > 0:
+            replaced = self._free_slots(n_need)
+        room = c.max_features - len(self.feats)
+        added = []
+        for uv in corners[:room]:
+            if self._init_feature(image, uv):
+                added.append(uv)
+        return np.array(added).reshape(-1, 2), replaced
+
+    def _free_slots(self, n):
+        """Drop the n worst features (highest score, then least recently matched)."""
+        if not self.feats or n <= 0:
+            return 0
+        order = sorted(self.feats, key=lambda f: (f.score, f.fails_in_row, -f.matches),
+                       reverse=True)
+        drop = order[:n]
+        self._delete(drop)
+        return len(drop)
+
+    def _init_feature(self, image, uv):
+        c = self.cfg
+        patch = matching.extract_patch(image, uv, c.patch_half)
+        big = matching.extract_patch(image, uv, 2 * c.patch_half)
+        if patch is None or big is None or float(patch.std()) < 4.0:
+            return False
+        # rays through the centre and ±2 px offsets, for the warp prediction
+        pix = np.array([uv, uv + [2.0, 0.0], uv + [0.0, 2.0]])
+        hs, Jh = self.camera.ray(pix, jacobian=True)
+        r = self.x[0:3].copy()
+        q = self.x[3:7].copy()
+        y, dy_dr, dy_dq, dy_dh = feat.init_from_ray(r, q, hs[0], c.rho0)
+        J_cam = np.zeros((6, mm.CAM_DIM))
+        J_cam[:, 0:3] = dy_dr
+        J_cam[:, 3:7] = dy_dq
+        J_pix = dy_dh @ Jh[0]                           # eq. 4.31–4.33
+        self.P = feat.augment_covariance(self.P, J_cam, J_pix, c.pixel_var, c.rho_var)
+        self.x = np.concatenate([self.x, y])
+        Rwc = quat.to_rotation(q)
+        f = Feature(self._next_fid, 0, patch, big, hs @ Rwc.T, np.array(uv, dtype=float),
+                    offset=self.x.size - feat.ID_DIM)
+        self._next_fid += 1
+        self.feats.append(f)
+        return True

@@ -1,0 +1,206 @@
+"""rosbag2 record / replay / info / repair with the real executables."""
+import json
+import pathlib
+import shutil
+import sys
+import time
+
+from harness import RosGraph
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+import numpy as np
+import pytest
+from quad_interfaces.msg import MotorCommand
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosbags.highlevel import AnyReader
+from rosbags.typesys import get_types_from_msg, get_typestore, Stores
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Image, Imu
+
+FIXTURE = str(pathlib.Path(__file__).parent / 'fixtures' / 'pub_fixture.py')
+TOPICS = ['/imu/data_raw', '/camera/image_raw', '/motors/command']
+
+
+def wait_exit(proc, timeout):
+    deadline = time.monotonic() + timeout
+    while proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    return proc.poll()
+
+
+def record(g, bag, duration, storage='mcap'):
+    """Record the fixture's three topics for `duration` s; returns the fixture's log."""
+    rec = g.start('quad_sim', 'bag_record', '-o', bag, '--storage', storage, *TOPICS)
+    log = g.tmp / 'published.json'
+    pub = g.start_cmd([sys.executable, FIXTURE, str(log), str(duration)], 'pub_fixture')
+    assert wait_exit(pub, duration + 40) == 0, pub.tail()
+    time.sleep(0.5)
+    assert g.stop(rec) == 0
+    return rec, json.loads(log.read_text())
+
+
+def image_seq(data):
+    return int(np.frombuffer(bytes(data[:4]), np.uint32)[0])
+
+
+def check_fields(topic, msg, i):
+    """Fields of message i as pub_fixture made them."""
+    assert msg.header.stamp.sec == i
+    if topic == '/imu/data_raw':
+        assert msg.angular_velocity.x == pytest.approx(i * 1e-3)
+        assert msg.linear_acceleration.z == pytest.approx(9.81 + i * 1e-6)
+        assert msg.header.frame_id == 'base_link'
+    elif topic == '/camera/image_raw':
+        assert (msg.width, msg.height, msg.encoding) == (640, 480, 'mono8')
+        assert image_seq(msg.data) == i
+    else:
+        assert list(msg.pwm_us) == [1000 + i % 1000, 1100, 1200, 1300]
+        assert msg.armed == bool(i % 2)
+
+
+def typestore_with_custom():
+    store = get_typestore(Stores.ROS2_JAZZY)
+    msg_dir = pathlib.Path(__file__).parents[1] / 'src' / 'quad_interfaces' / 'msg'
+    store.register(get_types_from_msg((msg_dir / 'MotorCommand.msg').read_text(),
+                                      'quad_interfaces/msg/MotorCommand'))
+    return store
+
+
+def read_rosbags(bag):
+    out = {t: [] for t in TOPICS}
+    with AnyReader([pathlib.Path(bag)], default_typestore=typestore_with_custom()) as r:
+        for conn, _, raw in r.messages():
+            out[conn.topic].append(r.deserialize(raw, conn.msgtype))
+    return out
+
+
+def read_mcap(bag):
+    out = {t: [] for t in TOPICS}
+    (mcap_file,) = pathlib.Path(bag).glob('*.mcap')
+    with open(mcap_file, 'rb') as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        for _, channel, _, msg in reader.iter_decoded_messages():
+            out[channel.topic].append(msg)
+    return out
+
+
+def test_record_play_roundtrip(tmp_path):
+    bag = tmp_path / 'flight'
+    with RosGraph(tmp_path) as g:
+        _, log = record(g, bag, 5.0)
+        sent = {t: log[t]['seq'] for t in TOPICS}
+        # 5 s at 200 / 60 / 200 Hz
+        assert len(sent['/imu/data_raw']) >= 950 and len(sent['/camera/image_raw']) >= 290
+
+        info = g.run('quad_sim', 'bag_info', '--json', bag)
+        assert info.returncode == 0, info.stderr
+        summary = json.loads(info.stdout)
+        counts = {t['topic']: t['count'] for t in summary['topics']}
+        assert counts == {t: len(sent[t]) for t in TOPICS}
+        qos = {t['topic']: t['reliability'] for t in summary['topics']}
+        assert qos == {'/imu/data_raw': 'best_effort', '/camera/image_raw': 'best_effort',
+                       '/motors/command': 'reliable'}
+
+        for reader in (read_rosbags, read_mcap):
+            got = reader(bag)
+            for t in TOPICS:
+                assert len(got[t]) == len(sent[t]), (reader.__name__, t)
+                for i, msg in zip(sent[t], got[t]):
+                    check_fields(t, msg, i)
+
+        # Best effort like the publishers, with a deep queue so a busy test process keeps up.
+        deep = QoSProfile(depth=2000, reliability=ReliabilityPolicy.BEST_EFFORT)
+        cols = {
+            '/imu/data_raw': g.collect('/imu/data_raw', Imu, deep),
+            '/camera/image_raw': g.collect('/camera/image_raw', Image, deep),
+            '/motors/command': g.collect('/motors/command', MotorCommand, 100),
+        }
+        clock = g.collect('/clock', Clock, 100)
+        play = g.start('quad_sim', 'bag_play', bag, '--clock', '--delay', '1.5')
+        assert wait_exit(play, 40) == 0, play.tail()
+        for t in TOPICS:
+            assert cols[t].wait_for(len(sent[t]), timeout=5.0), (t, len(cols[t]), len(sent[t]))
+            seqs = [m.header.stamp.sec for m in cols[t].msgs]
+            assert seqs == sent[t], f'{t}: replayed out of order or with gaps'
+        assert len(clock) > 100
+        stamps = [c.clock.sec * 10**9 + c.clock.nanosec for c in clock.msgs]
+        assert stamps == sorted(stamps)
+        assert stamps[-1] - stamps[0] > 4.5e9
+
+
+def test_sqlite3_storage(tmp_path):
+    bag = tmp_path / 'flight_db3'
+    with RosGraph(tmp_path) as g:
+        _, log = record(g, bag, 1.5, storage='sqlite3')
+        got = read_rosbags(bag)
+        for t in TOPICS:
+            assert len(got[t]) == len(log[t]['seq'])
+        assert list(bag.glob('*.db3'))
+
+
+def test_kill_9_then_repair(tmp_path):
+    bag = tmp_path / 'crashed'
+    with RosGraph(tmp_path) as g:
+        rec = g.start('quad_sim', 'bag_record', '-o', bag, *TOPICS)
+        log_file = tmp_path / 'published.json'
+        pub = g.start_cmd([sys.executable, FIXTURE, str(log_file), '6.0'], 'pub_fixture')
+        # Kill the recorder 4 s into publishing.
+        while not log_file.exists() and pub.poll() is None:
+            if len(list(bag.glob('*.mcap'))) and bag.joinpath('recording.yaml').exists():
+                break
+            time.sleep(0.05)
+        time.sleep(4.5)
+        g.kill(rec)
+        killed_at = time.time()
+        assert wait_exit(pub, 30) == 0
+        log = json.loads(log_file.read_text())
+
+        broken = g.run('quad_sim', 'bag_info', bag)
+        assert broken.returncode != 0
+        assert '--repair' in broken.stderr and 'Traceback' not in broken.stderr
+
+        fixed = g.run('quad_sim', 'bag_info', '--repair', bag)
+        assert fixed.returncode == 0, fixed.stderr
+        got = read_rosbags(bag)
+        for t in TOPICS:
+            published_before = [i for i, w in zip(log[t]['seq'], log[t]['wall'])
+                                if w < killed_at - 1.0]
+            assert len(published_before) > 0
+            recovered = [m.header.stamp.sec for m in got[t]]
+            # Everything published more than one second before the kill is in the bag.
+            assert set(published_before) <= set(recovered), t
+            assert recovered == sorted(recovered)
+
+
+def test_bad_bags_give_one_line_errors(tmp_path):
+    with RosGraph(tmp_path) as g:
+        good = tmp_path / 'good'
+        record(g, good, 1.0)
+
+        missing = g.run('quad_sim', 'bag_info', tmp_path / 'nope')
+        assert missing.returncode != 0 and 'no such bag' in missing.stderr
+
+        truncated = tmp_path / 'truncated'
+        shutil.copytree(good, truncated)
+        (mcap_file,) = truncated.glob('*.mcap')
+        data = mcap_file.read_bytes()
+        mcap_file.write_bytes(data[: len(data) // 2])
+
+        corrupt = tmp_path / 'corrupt'
+        shutil.copytree(good, corrupt)
+        (mcap_file,) = corrupt.glob('*.mcap')
+        data = bytearray(mcap_file.read_bytes())
+        data[64:64 + 4096] = b'\xa5' * 4096  # the first chunk's record header and content
+        mcap_file.write_bytes(bytes(data))
+
+        bad_meta = tmp_path / 'bad_meta'
+        shutil.copytree(good, bad_meta)
+        (bad_meta / 'metadata.yaml').write_text('rosbag2_bagfile_information: [oops')
+
+        for bag in (truncated, corrupt, bad_meta):
+            for exe, args in (('bag_info', [bag]), ('bag_play', [bag, '--quiet'])):
+                res = g.run('quad_sim', exe, *args)
+                assert res.returncode != 0, (exe, bag, res.stdout)
+                lines = [ln for ln in res.stderr.strip().splitlines() if ln.strip()]
+                assert 'Traceback' not in res.stderr, res.stderr
+                assert lines and str(bag) in lines[-1], res.stderr
