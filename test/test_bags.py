@@ -28,9 +28,9 @@ def wait_exit(proc, timeout):
     return proc.poll()
 
 
-def record(g, bag, duration, storage='mcap'):
+def record(g, bag, duration, storage='mcap', extra=()):
     """Record the fixture's three topics for `duration` s; returns the fixture's log."""
-    rec = g.start('quad_sim', 'bag_record', '-o', bag, '--storage', storage, *TOPICS)
+    rec = g.start('quad_sim', 'bag_record', '-o', bag, '--storage', storage, *extra, *TOPICS)
     log = g.tmp / 'published.json'
     pub = g.start_cmd([sys.executable, FIXTURE, str(log), str(duration)], 'pub_fixture')
     assert wait_exit(pub, duration + 40) == 0, pub.tail()
@@ -128,14 +128,18 @@ def test_record_play_roundtrip(tmp_path):
         assert stamps[-1] - stamps[0] > 4.5e9
 
 
-def test_sqlite3_storage(tmp_path):
-    bag = tmp_path / 'flight_db3'
+@pytest.mark.parametrize('storage,extra,suffix', [('sqlite3', (), '*.db3'),
+                                                   ('mcap', ('--zstd',), '*.mcap')])
+def test_storage_variants(tmp_path, storage, extra, suffix):
+    bag = tmp_path / 'flight'
     with RosGraph(tmp_path) as g:
-        _, log = record(g, bag, 1.5, storage='sqlite3')
+        _, log = record(g, bag, 1.5, storage=storage, extra=extra)
         got = read_rosbags(bag)
         for t in TOPICS:
             assert len(got[t]) == len(log[t]['seq'])
-        assert list(bag.glob('*.db3'))
+            for i, msg in zip(log[t]['seq'], got[t]):
+                check_fields(t, msg, i)
+        assert list(bag.glob(suffix))
 
 
 def test_kill_9_then_repair(tmp_path):

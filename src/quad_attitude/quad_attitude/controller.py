@@ -28,7 +28,8 @@ measured motor map ``Omega[rpm] = 9.829 PWM - 9463`` (Table 3.1 fit). The collec
 from the throttle stick through the same map (the stick pulse is the collective motor pulse,
 as in ArduCopter NG).
 
-**Motor limits.** When a rotor would leave [idle, max], the collective is shifted so that the
+**Motor limits.** When a rotor would leave [idle, max] (max = the lower of ``pwm_max`` and
+``rpm_max``), the collective is shifted so that the
 roll/pitch/yaw differentials are kept. If the differential itself is wider than the motor
 range, yaw authority is reduced first, then roll/pitch are scaled together.
 
@@ -80,6 +81,7 @@ class VehicleParams:
     pwm_min: int = 1000          # stopped / disarmed pulse [us]
     pwm_idle: int = 1100         # lowest pulse while armed (rotors keep spinning) [us]
     pwm_max: int = 2000          # highest pulse [us]
+    rpm_max: float = 9900.0      # rotor speed limit (890 kV x 11.1 V, no load) [rpm]
 
     def omega_sq(self, pwm) -> np.ndarray:
         """Omega^2 [rpm^2] for a pulse [us] (0 below the map's zero)."""
@@ -200,7 +202,7 @@ def limit(collective_omega_sq: float, u: Sequence[float], v: VehicleParams) -> n
     2. Else reduce yaw until it fits; if roll/pitch alone do not fit, scale them down.
     """
     lo = float(v.omega_sq(v.pwm_idle))
-    hi = float(v.omega_sq(v.pwm_max))
+    hi = min(float(v.omega_sq(v.pwm_max)), v.rpm_max ** 2)
     avail = hi - lo
     d_rp, d_y = _differentials(u, v)
     d = d_rp + d_y

@@ -113,10 +113,20 @@ class LinkState:
         return float('inf') if self.last_heartbeat is None else now - self.last_heartbeat
 
 
-def _open(url, baud, source_system, source_component):
+def _open(url, baud, source_system, source_component, udp_timeout=0.0):
+    # udp_timeout: a udpin link stops sending to peers silent for this long (a restarted
+    # autopilot comes from a new port; writes to the dead one would fail the others).
     return mavutil.mavlink_connection(
         url, baud=baud, source_system=source_system, source_component=source_component,
-        dialect=DIALECT, autoreconnect=False, retries=0, robust_parsing=True)
+        dialect=DIALECT, autoreconnect=False, retries=0, robust_parsing=True,
+        udp_timeout=udp_timeout)
+
+
+def _forget_udp_peers(conn):
+    """udpin link: forget the peers; the live ones are re-learnt from their next datagram."""
+    if isinstance(conn, mavutil.mavudp) and conn.udp_server:
+        conn.clients.clear()
+        conn.clients_last_alive.clear()
 
 
 def _is_tcp(conn):
@@ -149,8 +159,8 @@ class MavLink:
         self._ground_next_open = 0.0
         self._ground_backoff = config.reconnect_min
         self._pending_streams = {}  # msg id -> last request time (monotonic) or None
-        self._stream_ok = set()
         self._open_errors_logged = set()
+        self._handler_errors = set()
 
     # -- public API --------------------------------------------------------------------------
     def start(self):
@@ -202,44 +212,58 @@ class MavLink:
             return {}
         return mavutil.mode_mapping_byname(st.vehicle_type) or {}
 
-    def request_streams(self):
-        """Ask again for every configured stream (e.g. after a reboot)."""
-        self._pending_streams = {mid: None for mid in self.cfg.stream_rates}
-        self._stream_ok = set()
+    def request_streams(self, holdoff=0.3):
+        """Ask again for every configured stream (reader thread only).
+
+        A stream already requested within `holdoff` seconds (e.g. on the heartbeat that
+        preceded a detected reboot) keeps its request time instead of being sent twice.
+        """
+        now = time.monotonic()
+        old = self._pending_streams
+        self._pending_streams = {
+            mid: (old[mid] if old.get(mid) is not None and now - old[mid] < holdoff else None)
+            for mid in self.cfg.stream_rates}
 
     # -- reader thread -----------------------------------------------------------------------
     def _run(self):
         while not self._stop.is_set():
-            now = time.monotonic()
-            if self._conn is None and now >= self._next_open:
-                self._try_open(now)
-            if self.cfg.ground_url and self._ground is None and now >= self._ground_next_open:
-                self._try_open_ground(now)
-            fds = []
-            if self._conn is not None:
-                fds.append(self._conn.fd)
-            if self._ground is not None:
-                fds.append(self._ground.fd)
-            if not fds:
-                self._stop.wait(min(self.cfg.select_timeout, max(0.0, self._next_open - now)))
-                self._service(time.monotonic())
-                continue
             try:
-                ready, _, _ = select.select(fds, [], [], self.cfg.select_timeout)
-            except (OSError, ValueError) as e:
-                self._close(f'select failed: {e}')
-                ready = []
-            rx = self.ros_clock()
-            if self._conn is not None and self._conn.fd in ready:
-                self._read_autopilot(rx)
-            if self._ground is not None and self._ground.fd in ready:
-                self._read_ground()
+                self._step()
+            except Exception as e:  # noqa: BLE001 - the reader must survive any bug
+                self._close(f'reader error {e!r}')
+                self._stop.wait(0.1)
+
+    def _step(self):
+        now = time.monotonic()
+        if self._conn is None and now >= self._next_open:
+            self._try_open(now)
+        if self.cfg.ground_url and self._ground is None and now >= self._ground_next_open:
+            self._try_open_ground(now)
+        fds = []
+        if self._conn is not None:
+            fds.append(self._conn.fd)
+        if self._ground is not None:
+            fds.append(self._ground.fd)
+        if not fds:
+            self._stop.wait(min(self.cfg.select_timeout, max(0.0, self._next_open - now)))
             self._service(time.monotonic())
+            return
+        try:
+            ready, _, _ = select.select(fds, [], [], self.cfg.select_timeout)
+        except (OSError, ValueError) as e:
+            self._close(f'select failed: {e}')
+            ready = []
+        if self._conn is not None and self._conn.fd in ready:
+            self._read_autopilot()
+        if self._ground is not None and self._ground.fd in ready:
+            self._read_ground()
+        self._service(time.monotonic())
 
     def _try_open(self, now):
         src_sys = self.cfg.source_system or self._sysid or 1
         try:
-            conn = _open(self.cfg.url, self.cfg.baud, src_sys, self.cfg.source_component)
+            conn = _open(self.cfg.url, self.cfg.baud, src_sys, self.cfg.source_component,
+                         udp_timeout=self.cfg.heartbeat_timeout)
         except Exception as e:  # noqa: BLE001 - any open failure means "retry later"
             key = type(e).__name__ + str(e)[:60]
             if key not in self._open_errors_logged:
@@ -257,6 +281,7 @@ class MavLink:
         self._backoff = self.cfg.reconnect_min
         self._open_errors_logged.clear()
         self._last_seq.clear()
+        self._pending_streams = {}
         self.request_streams()
         self._next_heartbeat = 0.0
         with self._state_lock:
@@ -294,13 +319,14 @@ class MavLink:
         now = time.monotonic()
         self._next_open = now + self._backoff
         self._backoff = min(self._backoff * 2.0, self.cfg.reconnect_max)
-        if not self._stop.is_set():
-            self.log('warn', f'link {self.cfg.url} lost ({reason}); reconnecting')
+        if self._stop.is_set():
+            return  # shutting down: no events (the node may be gone)
+        self.log('warn', f'link {self.cfg.url} lost ({reason}); reconnecting')
         self.on_event('closed', reason)
         if was_connected:
             self.on_event('disconnected', reason)
 
-    def _read_autopilot(self, rx):
+    def _read_autopilot(self):
         conn = self._conn
         try:
             if _is_tcp(conn):
@@ -315,7 +341,7 @@ class MavLink:
                 msg = conn.recv_msg()
                 if msg is None:
                     break
-                self._handle(msg, rx)
+                self._handle(msg, self.ros_clock())  # receive time of this very message
         except (OSError, socket.error, mavutil.mavlink.MAVError) as e:
             self._close(str(e))
         except Exception as e:  # noqa: BLE001 - e.g. serial.SerialException (device gone)
@@ -399,11 +425,15 @@ class MavLink:
         mid = msg.get_msgId()
         if self._pending_streams.get(mid) is not None:  # requested at least once
             self._pending_streams.pop(mid)
-            self._stream_ok.add(mid)
         if mtype == 'HEARTBEAT' and comp == self.cfg.target_component:
             self._heartbeat(msg)
         stamp = self._stamp(msg, rx)
-        self.on_message(msg, stamp)
+        try:
+            self.on_message(msg, stamp)
+        except Exception as e:  # noqa: BLE001 - a handler bug must not kill the reader
+            if mtype not in self._handler_errors:
+                self._handler_errors.add(mtype)
+                self.log('error', f'handler for {mtype} failed: {e!r}')
 
     def _stamp(self, msg, rx):
         boot = None
@@ -463,6 +493,8 @@ class MavLink:
                 s.connected = False
                 lost = True
         if lost:
+            with self._send_lock:
+                _forget_udp_peers(conn)
             self.log('warn', f'no heartbeat from the autopilot for '
                      f'{self.cfg.heartbeat_timeout:.1f} s')
             self.request_streams()

@@ -2,12 +2,13 @@
 
 Rendering: every room surface is a plane, so its image is a homography of its texture,
     H = K [s R_cw e1, s R_cw e2, R_cw (O - C)]        (texel (i, j) at O + s (i e1 + j e2))
-Each surface polygon is clipped against the near plane, projected, and its texture warped with
-cv2.warpPerspective into the polygon's bounding box and composited through a convex-polygon
+Each surface polygon is clipped against the near plane, projected, and its texture (the level
+of an area-averaged pyramid whose texels are still >= 1 px where the surface is nearest) warped
+with cv2.warpPerspective into the polygon's bounding box and composited through a convex-polygon
 mask. Seen from inside a convex room the visible polygons tile the image, so no depth test is
 needed. Lens distortion (plumb_bob k1 k2 p1 p2 k3) is applied afterwards with a precomputed
-cv2.remap from an ideal image rendered with a margin. Motion blur averages sub-frame renders
-over the exposure (only as many as the image motion needs). Pixel noise is Gaussian, drawn
+cv2.remap from an ideal image rendered with a margin. Motion blur averages sub-frames over the
+exposure (only as many as the image motion needs; see `render`). Pixel noise is Gaussian, drawn
 from a seeded bank of noise frames at random offsets.
 
 The camera optical frame is z forward, x right, y down; its mounting on the body is R_bc
@@ -40,7 +41,7 @@ class CameraParams:
     rate_hz: float = 60.0                # frame rate [Hz]
     exposure_s: float = 0.008            # exposure time [s] (motion blur window)
     noise_std: float = 2.0               # pixel noise std [grey levels]
-    blur_max_samples: int = 6            # max sub-frame renders for motion blur [count]
+    blur_max_samples: int = 6            # max sub-frames for motion blur [count]
     blur_px_per_sample: float = 0.75     # image motion per extra sub-frame [px]
     mount_rpy_deg: tuple = (0.0, 0.0, 0.0)  # extra mount rotation about body x y z [deg]
     mount_xyz: tuple = (0.0, 0.0, 0.0)   # camera centre in body axes [m]
@@ -68,6 +69,7 @@ class Surface:
     e2: np.ndarray           # unit vector along texture rows (v) [-]
     size: tuple              # extent along e1, e2 [m]
     texture: np.ndarray = field(repr=False, default=None)  # uint8 rows x cols
+    levels: list = field(repr=False, default=None)          # texture pyramid, level 0 first
 
     def corners(self):
         o, a, b = self.origin, self.e1 * self.size[0], self.e2 * self.size[1]
@@ -146,6 +148,11 @@ class Room:
             texs = [texture_fn(s, r, c) for s, (r, c) in zip(self.surfaces, dims)]
         for s, t in zip(self.surfaces, texs):
             s.texture = t
+            s.levels = [t]      # INTER_AREA pyramid: texel centres stay at (i + 0.5) s
+            while min(s.levels[-1].shape) >= 64 and len(s.levels) < 4:
+                prev = s.levels[-1]
+                s.levels.append(cv2.resize(prev, (prev.shape[1] // 2, prev.shape[0] // 2),
+                                           interpolation=cv2.INTER_AREA))
 
     def contains(self, p, margin=0.0):
         x0, x1, y0, y1, z0, z1 = self.bounds
@@ -241,7 +248,7 @@ class Camera:
         out = np.zeros((h, w), np.uint8)
         r_cw = r_wc.T
         k = self._Kr
-        s = 1.0 / self.room.px_per_m
+        s = 1.0 / self.room.px_per_m     # level-0 texel size [m]
         near = self.p.near
         for surf in self.room.surfaces:
             pc = (surf.corners() - c) @ r_wc
@@ -257,13 +264,20 @@ class Camera:
             y1 = min(h, int(math.ceil(uv[:, 1].max())) + 1)
             if x1 <= x0 or y1 <= y0:
                 continue
-            a = r_cw @ surf.e1 * s
-            b = r_cw @ surf.e2 * s
+            # mip level: the finest texels still >= 1 px where the surface is nearest
+            zmin = float(poly[:, 2].min())
+            px_per_texel = k[0, 0] * s / zmin
+            level = 0
+            while level + 1 < len(surf.levels) and px_per_texel * 2 ** (level + 1) <= 1.0:
+                level += 1
+            tex = surf.levels[level]
+            a = r_cw @ surf.e1 * (surf.size[0] / tex.shape[1])
+            b = r_cw @ surf.e2 * (surf.size[1] / tex.shape[0])
             t = r_cw @ (surf.origin - c) + 0.5 * (a + b)
             hom = k @ np.column_stack([a, b, t])
             hom = np.array([[1.0, 0.0, -x0], [0.0, 1.0, -y0], [0.0, 0.0, 1.0]]) @ hom
             roi_w, roi_h = x1 - x0, y1 - y0
-            warped = cv2.warpPerspective(surf.texture, hom, (roi_w, roi_h),
+            warped = cv2.warpPerspective(tex, hom, (roi_w, roi_h),
                                          flags=cv2.INTER_LINEAR,
                                          borderMode=cv2.BORDER_REPLICATE)
             mask = np.zeros((roi_h, roi_w), np.uint8)
@@ -298,17 +312,27 @@ class Camera:
     def render(self, poses):
         """Final mono8 frame from the camera poses spanning the exposure (>= 1, in order).
 
-        The frame is the mean of renders at evenly chosen poses (motion blur) plus noise.
+        Motion blur: the frame is rendered once at the mid-exposure pose and the sub-frames
+        are that image re-projected through the rotation homographies
+        H_i = K R_ci^T R_cmid K^-1 (exact for rotation about the camera centre; the camera's
+        translation during the exposure, millimetres on the rigs, is neglected), then averaged.
         """
+        mid = poses[len(poses) // 2]
         n = self.blur_samples(poses[0], poses[-1]) if len(poses) > 1 else 1
-        if n == 1:
-            img = self.render_pose(*poses[len(poses) // 2])
-        else:
-            idx = np.round(np.linspace(0, len(poses) - 1, n)).astype(int)
-            acc = np.zeros((self.p.height, self.p.width), np.uint16)
-            for i in idx:
-                acc += self.render_pose(*poses[i])
+        img = self._render_ideal(*mid)
+        if n > 1:
+            k, k_inv = self._Kr, np.linalg.inv(self._Kr)
+            acc = np.zeros(img.shape, np.uint16)
+            for i in np.round(np.linspace(0, len(poses) - 1, n)).astype(int):
+                if poses[i] is mid:
+                    acc += img
+                    continue
+                hom = k @ poses[i][0].T @ mid[0] @ k_inv
+                acc += cv2.warpPerspective(img, hom, self._render_size, flags=cv2.INTER_LINEAR,
+                                           borderMode=cv2.BORDER_REPLICATE)
             img = ((acc + n // 2) // n).astype(np.uint8)
+        if self._maps is not None:
+            img = cv2.remap(img, self._maps[0], self._maps[1], cv2.INTER_LINEAR)
         if self._noise:
             k = int(self.rng.integers(0, 4))
             dy, dx = (int(v) for v in self.rng.integers(0, 32, 2))

@@ -25,9 +25,8 @@ Channel values outside every active segment take the default. Every segment is a
 import math
 import pathlib
 
-import yaml
-
 from quad_sim.rotations import euler_rates_to_body, euler_to_quat
+import yaml
 
 N_CHANNELS = 6
 DEFAULT_RC = {1: 1500.0, 2: 1500.0, 3: 1000.0, 4: 1500.0, 5: 1000.0, 6: 1000.0}
@@ -116,10 +115,11 @@ class HandScript:
                                  math.radians(float(s.get('phase_deg', 0.0))))
                                 for s in (spec.get(axis) or [])]
         for axis in ('roll', 'pitch'):
-            total = sum(abs(a) for a, _, _ in self.terms[axis])
+            # each term is A (sin(w t + ph) - sin(ph)), bounded by A (1 + |sin ph|)
+            total = sum(abs(a) * (1 + abs(math.sin(ph))) for a, _, ph in self.terms[axis])
             if math.degrees(total) > limit_deg + 1e-9:
-                raise ValueError(f'hand {axis} amplitudes sum to {math.degrees(total):.1f} deg, '
-                                 f'beyond the rig limit {limit_deg:.1f} deg')
+                raise ValueError(f'hand {axis} excursion can reach {math.degrees(total):.1f} '
+                                 f'deg, beyond the rig limit {limit_deg:.1f} deg')
         self.yaw0 = 0.0
 
     def active(self, t):
@@ -136,7 +136,7 @@ class HandScript:
 
     def attitude(self, t):
         """(q x y z w, body rate [rad/s], (roll, pitch, yaw) [rad]) at time t."""
-        tau = min(t, self.until) - self.t0
+        tau = max(0.0, min(t, self.until) - self.t0)
         env, denv = _smoothstep(tau / self.fade)
         denv /= self.fade
         r, dr = self._axis('roll', tau, env, denv)

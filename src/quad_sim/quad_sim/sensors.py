@@ -31,24 +31,30 @@ class Imu:
         self.rate = float(rate_hz)
         self.dt = 1.0 / self.rate
         self.rng = rng
-        self.gyro_bias = rng.standard_normal(3) * noise.gyro_bias_init
-        self.accel_bias = rng.standard_normal(3) * noise.accel_bias_init
+        self.gyro_bias = (rng.standard_normal(3) * noise.gyro_bias_init).tolist()     # [rad/s]
+        self.accel_bias = (rng.standard_normal(3) * noise.accel_bias_init).tolist()   # [m/s^2]
         sq = math.sqrt(self.rate)
-        self._sig = np.array([noise.gyro_noise_density * sq] * 3
-                             + [noise.accel_noise_density * sq] * 3)
+        self._sig_g = noise.gyro_noise_density * sq       # per-sample white noise std
+        self._sig_a = noise.accel_noise_density * sq
         sdt = math.sqrt(self.dt)
-        self._walk = np.array([noise.gyro_bias_walk * sdt] * 3
-                              + [noise.accel_bias_walk * sdt] * 3)
+        self._walk_g = noise.gyro_bias_walk * sdt          # per-sample bias increment std
+        self._walk_a = noise.accel_bias_walk * sdt
 
     def sample(self, omega, specific_force):
-        """(gyro [rad/s], accel [m/s^2]) for true body rate and specific force (arrays of 3)."""
-        n = self.rng.standard_normal(12)
-        e = n[:6] * self._sig
-        gyro = np.asarray(omega) + self.gyro_bias + e[:3]
-        accel = np.asarray(specific_force) + self.accel_bias + e[3:]
-        walk = n[6:] * self._walk
-        self.gyro_bias = self.gyro_bias + walk[:3]
-        self.accel_bias = self.accel_bias + walk[3:]
+        """(gyro [rad/s], accel [m/s^2]) tuples for true body rate and specific force (3 each).
+
+        Scalar arithmetic on purpose: this runs at every IMU tick and small numpy ops cost more.
+        """
+        n = self.rng.standard_normal(12).tolist()
+        sg, sa = self._sig_g, self._sig_a
+        bg, ba = self.gyro_bias, self.accel_bias
+        gyro = (omega[0] + bg[0] + n[0] * sg, omega[1] + bg[1] + n[1] * sg,
+                omega[2] + bg[2] + n[2] * sg)
+        accel = (specific_force[0] + ba[0] + n[3] * sa, specific_force[1] + ba[1] + n[4] * sa,
+                 specific_force[2] + ba[2] + n[5] * sa)
+        wg, wa = self._walk_g, self._walk_a
+        self.gyro_bias = [bg[0] + n[6] * wg, bg[1] + n[7] * wg, bg[2] + n[8] * wg]
+        self.accel_bias = [ba[0] + n[9] * wa, ba[1] + n[10] * wa, ba[2] + n[11] * wa]
         return gyro, accel
 
 

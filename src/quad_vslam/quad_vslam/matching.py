@@ -19,11 +19,12 @@ def search_box(uv, S, chi2, max_half):
 
 
 def _parabola(lo, mid, hi):
+    """Offset of the vertex of the parabola through (−1, lo), (0, mid), (1, hi), in [−½, ½]."""
     den = lo - 2.0 * mid + hi
-    if den >= 0.0 or not np.isfinite(den):
+    if not den < 0.0:
         return 0.0
     off = 0.5 * (lo - hi) / den
-    return float(np.clip(off, -0.5, 0.5))
+    return min(0.5, max(-0.5, off))
 
 
 def search(image, template, uv, S, chi2=5.991, min_score=0.80, max_half=60.0):
@@ -44,23 +45,24 @@ def search(image, template, uv, S, chi2=5.991, min_score=0.80, max_half=60.0):
     if x1 - x0 < template.shape[1] or y1 - y0 < template.shape[0]:
         return None
     res = cv2.matchTemplate(image[y0:y1, x0:x1], template, cv2.TM_CCOEFF_NORMED)
-    res = np.nan_to_num(res, nan=-1.0, posinf=-1.0, neginf=-1.0)
     # Mahalanobis mask: only positions inside the ellipse count
-    xs = np.arange(res.shape[1], dtype=float) + (x0 + th) - uv[0]
-    ys = np.arange(res.shape[0], dtype=float) + (y0 + th) - uv[1]
-    try:
-        Si = np.linalg.inv(S)
-    except np.linalg.LinAlgError:
+    det = S[0, 0] * S[1, 1] - S[0, 1] * S[1, 0]
+    if not det > 0.0:
         return None
-    d2 = (Si[0, 0] * xs[None, :] ** 2 + 2.0 * Si[0, 1] * xs[None, :] * ys[:, None]
-          + Si[1, 1] * ys[:, None] ** 2)
+    a, b, c = S[1, 1] / det, -S[0, 1] / det, S[0, 0] / det      # S⁻¹ = [[a, b], [b, c]]
+    xs = np.arange(res.shape[1], dtype=float) + (x0 + th - uv[0])
+    ys = np.arange(res.shape[0], dtype=float) + (y0 + th - uv[1])
+    d2 = (a * xs * xs)[None, :] + (2.0 * b * ys)[:, None] * xs[None, :] + (c * ys * ys)[:, None]
     masked = np.where(d2 <= chi2, res, -1.0)
-    j, i = np.unravel_index(int(np.argmax(masked)), masked.shape)
+    k = int(np.argmax(masked))
+    j, i = divmod(k, masked.shape[1])
     score = float(masked[j, i])
-    if score < min_score:
+    if not score >= min_score:       # also rejects NaN from flat image regions
         return None
-    dx = _parabola(res[j, i - 1], res[j, i], res[j, i + 1]) if 0 < i < res.shape[1] - 1 else 0.0
-    dy = _parabola(res[j - 1, i], res[j, i], res[j + 1, i]) if 0 < j < res.shape[0] - 1 else 0.0
+    dx = _parabola(float(res[j, i - 1]), score, float(res[j, i + 1])) \
+        if 0 < i < res.shape[1] - 1 else 0.0
+    dy = _parabola(float(res[j - 1, i]), score, float(res[j + 1, i])) \
+        if 0 < j < res.shape[0] - 1 else 0.0
     return Match(np.array([x0 + th + i + dx, y0 + th + j + dy]), score)
 
 
@@ -89,5 +91,6 @@ def warp_patch(big_patch, A, half):
     M[:, :2] = Ai
     M[:, 2] = c - Ai @ np.array([half, half], dtype=float)
     size = 2 * half + 1
-    return cv2.warpAffine(big_patch, M, (size, size), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+    return cv2.warpAffine(big_patch, M, (size, size),
+                          flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
                           borderMode=cv2.BORDER_REPLICATE)

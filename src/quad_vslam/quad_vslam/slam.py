@@ -41,7 +41,7 @@ class VslamConfig:
     rho_var: float = 0.5            # initial inverse-depth variance σ_ρ² [1/unit²]
     pixel_var: float = 0.25         # measurement noise R [px²]
     sigma_a: float = 1.0            # linear acceleration noise [unit/s²]
-    sigma_alpha: float = 4.0        # angular acceleration noise [rad/s²]
+    sigma_alpha: float = 12.0       # angular acceleration noise [rad/s²]
     init_v_std: float = 0.05        # initial velocity std [unit/s]
     init_w_std: float = 0.05        # initial angular rate std [rad/s]
     init_pose_var: float = 1e-12    # initial variance of r and q ("tiny") [unit², -]
@@ -129,8 +129,12 @@ class Vslam:
     def reset(self, q_map_body=None):
         """Clean re-initialisation; the attitude is kept (or set from q_map_body, e.g. IMU)."""
         if q_map_body is None:
-            q_map_body = self.attitude() if hasattr(self, 'x') else quat.IDENTITY
+            try:
+                q_map_body = self.attitude() if hasattr(self, 'x') else quat.IDENTITY
+            except ValueError:       # corrupted state: fall back to the last good attitude
+                q_map_body = self.last_good_q
         q_map_body = quat.normalize(q_map_body)
+        self.last_good_q = q_map_body.copy()
         self.q_map_W = quat.mul(q_map_body, self.q_body_cam)
         self.x = np.zeros(mm.CAM_DIM)
         self.x[3] = 1.0
@@ -251,12 +255,14 @@ class Vslam:
         if visible_left < c.min_visible or len(self.feats) < c.max_features:
             keep_uv = uvp[[k for k, f in enumerate(vis) if f in self.feats]] if n_vis else \
                 np.zeros((0, 2))
-            uv_new, n_replaced = self._add_features(image, keep_uv, visible_left)
+            visible_now = {id(f) for f in vis}
+            uv_new, n_replaced = self._add_features(image, keep_uv, visible_left, visible_now)
             removed += n_replaced
         res.features_added = len(uv_new)
         res.features_removed = removed
         res.features_in_map = len(self.feats)
         res.q_map_body = self.attitude()
+        self.last_good_q = res.q_map_body
         res.p_map = self.position()
         res.cov6 = self.pose_covariance()
         res.reset_count = self.reset_count
@@ -464,7 +470,7 @@ class Vslam:
                 return 'all features lost'
         return None
 
-    def _add_features(self, image, keep_uv, visible):
+    def _add_features(self, image, keep_uv, visible, visible_now):
         """Shi-Tomasi corners away from the predicted features; returns (pixels, replaced)."""
         c = self.cfg
         free = c.max_features - len(self.feats)
@@ -488,7 +494,7 @@ class Vslam:
         n_need = len(corners) - max(0, c.max_features - len(self.feats))
         replaced = 0
         if n_need > 0:
-            replaced = self._free_slots(n_need)
+            replaced = self._free_slots(n_need, visible_now)
         room = c.max_features - len(self.feats)
         added = []
         for uv in corners[:room]:
@@ -496,12 +502,16 @@ class Vslam:
                 added.append(uv)
         return np.array(added).reshape(-1, 2), replaced
 
-    def _free_slots(self, n):
-        """Drop the n worst features (highest score, then least recently matched)."""
+    def _free_slots(self, n, visible_now):
+        """Drop the n worst features: highest score (thesis), then not visible, fewest matches.
+
+        Features predicted visible in this frame are kept in a tie, so that features just
+        added are not replaced again and well-matched features survive leaving the view.
+        """
         if not self.feats or n <= 0:
             return 0
-        order = sorted(self.feats, key=lambda f: (f.score, f.fails_in_row, -f.matches),
-                       reverse=True)
+        order = sorted(self.feats, key=lambda f: (f.score, id(f) not in visible_now,
+                                                  -f.matches), reverse=True)
         drop = order[:n]
         self._delete(drop)
         return len(drop)

@@ -17,7 +17,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.utilities import remove_ros_args
-from rosbags.rosbag2 import Writer
+from rosbags.rosbag2 import CompressionFormat, CompressionMode, Writer
 import yaml
 
 from .common import BagError, ensure_type, flush_writer, make_qos, make_typestore, SIDECAR, \
@@ -50,7 +50,7 @@ def offered_qos(infos):
 
 class Recorder(Node):
 
-    def __init__(self, out, topics, record_all, storage, flush_s, exclude):
+    def __init__(self, out, topics, record_all, storage, flush_s, exclude, compress=False):
         super().__init__('bag_record')
         self.out = pathlib.Path(out)
         self.topics = set(topics)
@@ -59,6 +59,8 @@ class Recorder(Node):
         self.storage = storage
         self.store = make_typestore()
         self.writer = Writer(self.out, version=8, storage_plugin=storage_plugin(storage))
+        if compress:  # zstd-compressed MCAP chunks (readable by rosbags, mcap, ros2 bag)
+            self.writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
         self.writer.open()
         self.conns = {}  # topic -> (connection, subscription)
         self.sidecar = []
@@ -140,12 +142,16 @@ def parse_args(argv):
     p.add_argument('topics', nargs='*', help='topics to record')
     p.add_argument('-a', '--all', action='store_true', help='record every topic')
     p.add_argument('-s', '--storage', default='mcap', choices=['mcap', 'sqlite3'])
+    p.add_argument('--zstd', action='store_true',
+                   help='compress MCAP chunks with zstd (mcap storage only)')
     p.add_argument('--flush', type=float, default=0.5, help='flush period [s] (crash safety)')
     p.add_argument('-x', '--exclude', nargs='*', default=list(_DEFAULT_EXCLUDE),
                    help='topics never recorded (default: /rosout /parameter_events)')
     args = p.parse_args(argv)
     if not args.topics and not args.all:
         p.error('name topics to record or give --all')
+    if args.zstd and args.storage != 'mcap':
+        p.error('--zstd needs --storage mcap')
     if args.flush <= 0 or args.flush > 1.0:
         p.error('--flush must be in (0, 1] s')
     return args
@@ -161,7 +167,7 @@ def main(argv=None):
     node = None
     try:
         node = Recorder(args.output, args.topics, args.all, args.storage, args.flush,
-                        args.exclude)
+                        args.exclude, compress=args.zstd)
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

@@ -1,0 +1,125 @@
+#!/usr/bin/env bash
+# Run one thesis experiment in simulation with the real node graph, record it, evaluate it.
+#
+#   scripts/experiment.sh NAME [--out DIR] [--duration S] [--realtime] [--seed N]
+#                              [--no-eval] [--vslam-params FILE]
+#
+# NAME: single_axis | hand_moved | vision_hold | imu_hold  (experiments/NAME.yaml holds the
+# parameters of every node; experiments/NAME.nodes lists the nodes it needs).
+# Lockstep by default (results do not depend on machine load); --realtime paces the sim by
+# the wall clock instead. Writes DIR/NAME/bag (rosbag2, MCAP+zstd), DIR/NAME/logs, and, unless
+# --no-eval, the evaluation into DIR (report.json is merged across experiments).
+# Every process started here is stopped here, by PID.
+set -euo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+NAME="${1:-}"
+[ -n "$NAME" ] && [ -f "$ROOT/experiments/$NAME.yaml" ] || {
+  echo "usage: $0 {single_axis|hand_moved|vision_hold|imu_hold} [--out DIR] [--duration S]" \
+       "[--realtime] [--seed N] [--no-eval]" >&2
+  exit 2
+}
+shift
+OUT="$ROOT/out/demo"; DURATION=""; REALTIME=0; SEED=""; EVAL=1; EXTRA_VSLAM=""
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --out) OUT="$2"; shift 2 ;;
+    --duration) DURATION="$2"; shift 2 ;;
+    --realtime) REALTIME=1; shift ;;
+    --seed) SEED="$2"; shift 2 ;;
+    --no-eval) EVAL=0; shift ;;
+    --vslam-params) EXTRA_VSLAM="$2"; shift 2 ;;
+    *) echo "experiment.sh: unknown option $1" >&2; exit 2 ;;
+  esac
+done
+mkdir -p "$OUT"
+OUT="$(cd "$OUT" && pwd)"
+RUN="$OUT/$NAME"
+rm -rf "$RUN"; mkdir -p "$RUN/logs"
+
+# shellcheck source=/dev/null
+source "$ROOT/scripts/env.sh"
+export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+# A domain of our own unless the caller chose one.
+export ROS_DOMAIN_ID="${QUAD_DOMAIN_ID:-$(( 60 + RANDOM % 40 ))}"
+export ROS_LOG_DIR="$RUN/logs/ros"
+PARAMS="$ROOT/experiments/$NAME.yaml"
+read -r -a NODES < "$ROOT/experiments/$NAME.nodes"
+
+SIM_ARGS=(--params-file "$PARAMS")
+[ -n "$DURATION" ] && SIM_ARGS+=(-p "duration:=$DURATION")
+[ -n "$SEED" ] && SIM_ARGS+=(-p "seed:=$SEED")
+[ "$REALTIME" = 1 ] && SIM_ARGS+=(-p time_mode:=realtime)
+
+PIDS=()
+NAMES=()
+cleanup() {
+  # SIGINT every node still running, then SIGKILL what is left after 10 s.
+  local pid i
+  for i in "${!PIDS[@]}"; do
+    pid="${PIDS[$i]}"
+    kill -0 "$pid" 2>/dev/null && kill -INT "$pid" 2>/dev/null || true
+  done
+  for _ in $(seq 100); do
+    local alive=0
+    for pid in "${PIDS[@]}"; do kill -0 "$pid" 2>/dev/null && alive=1; done
+    [ $alive = 0 ] && break
+    sleep 0.1
+  done
+  for i in "${!PIDS[@]}"; do
+    pid="${PIDS[$i]}"
+    if kill -0 "$pid" 2>/dev/null; then
+      echo "experiment: ${NAMES[$i]} (pid $pid) ignored SIGINT; killing" >&2
+      kill -KILL "$pid" 2>/dev/null || true
+    fi
+  done
+  PIDS=()
+}
+trap cleanup EXIT
+trap 'exit 130' INT TERM
+
+start() {  # start NAME PKG EXE ARGS...
+  local label="$1"; shift
+  "$ROOT/scripts/ros2run" "$@" > "$RUN/logs/$label.log" 2>&1 &
+  PIDS+=($!); NAMES+=("$label")
+}
+
+start bag_record quad_sim bag_record -o "$RUN/bag" --zstd --all
+sleep 1.0
+for node in "${NODES[@]}"; do
+  case "$node" in
+    dcm) start dcm_node quad_attitude dcm_node --ros-args --params-file "$PARAMS" ;;
+    controller) start controller_node quad_attitude controller_node --ros-args \
+                  --params-file "$PARAMS" ;;
+    vslam)
+      if [ -n "$EXTRA_VSLAM" ]; then
+        start vslam_node quad_vslam vslam_node --ros-args --params-file "$PARAMS" \
+          --params-file "$EXTRA_VSLAM"
+      else
+        start vslam_node quad_vslam vslam_node --ros-args --params-file "$PARAMS"
+      fi ;;
+    *) echo "experiment: unknown node '$node' in $NAME.nodes" >&2; exit 2 ;;
+  esac
+done
+sleep 2.0  # discovery before the sim starts the clock
+echo "experiment $NAME: running (logs in $RUN/logs)"
+T0=$(date +%s.%N)
+"$ROOT/scripts/ros2run" quad_sim sim_node --ros-args "${SIM_ARGS[@]}" \
+  > "$RUN/logs/sim_node.log" 2>&1 &
+SIM_PID=$!
+PIDS+=($SIM_PID); NAMES+=(sim_node)
+set +e
+wait $SIM_PID
+SIM_RC=$?
+set -e
+T1=$(date +%s.%N)
+sleep 1.0  # let the recorder take the last messages
+cleanup
+if [ $SIM_RC -ne 0 ]; then
+  echo "experiment $NAME: sim_node exited with $SIM_RC; see $RUN/logs/sim_node.log" >&2
+  tail -20 "$RUN/logs/sim_node.log" >&2
+  exit 1
+fi
+python -c "print('experiment $NAME: done in %.1f s wall; bag $RUN/bag' % ($T1 - $T0))"
+if [ "$EVAL" = 1 ]; then
+  "$ROOT/scripts/ros2run" quad_sim evaluate "$RUN/bag" --name "$NAME" --out "$OUT" --merge
+fi

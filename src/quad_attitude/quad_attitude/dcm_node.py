@@ -1,0 +1,178 @@
+"""dcm_node: /imu/data_raw + /imu/mag -> /imu/data (DCM attitude, REP-145).
+
+dt comes from consecutive message stamps. Every /imu/data_raw sample that is used produces one
+/imu/data message with the same header. Bad samples (non-finite, absurd magnitude, repeated or
+backwards stamps) are dropped with one warning per kind; gaps longer than ``max_dt`` are not
+integrated (the estimate resumes from the last state; the drift correction pulls it back).
+The attitude is initialised from the first valid accelerometer + magnetometer pair (tilt and
+heading), or from the accelerometer alone (yaw = 0) if no magnetometer sample arrived within
+``init_mag_wait`` seconds of stamp time.
+"""
+import math
+
+from quad_attitude import conversions as cv
+from quad_attitude import dcm
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data
+from sensor_msgs.msg import Imu, MagneticField
+
+
+def _desc(text, lo=None, hi=None):
+    d = ParameterDescriptor(description=text)
+    if lo is not None:
+        d.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
+    return d
+
+
+class DcmNode(Node):
+
+    def __init__(self):
+        super().__init__('dcm_node')
+        dp = dcm.DcmParams()
+        f = self.declare_parameter
+        p = dict(
+            kp_rp=f('kp_rp', dp.kp_rp, _desc('roll/pitch P gain [rad/s per rad]', 0.0, 100.0)),
+            ki_rp=f('ki_rp', dp.ki_rp, _desc('roll/pitch I gain [rad/s^2 per rad]', 0.0, 100.0)),
+            kp_yaw=f('kp_yaw', dp.kp_yaw, _desc('yaw P gain [rad/s per rad]', 0.0, 100.0)),
+            ki_yaw=f('ki_yaw', dp.ki_yaw, _desc('yaw I gain [rad/s^2 per rad]', 0.0, 100.0)),
+            accel_lpf_tau=f('accel_lpf_tau', dp.accel_lpf_tau,
+                            _desc('accelerometer low-pass time constant [s], 0 = off', 0.0, 10.0)),
+            accel_weight_band=f('accel_weight_band', dp.accel_weight_band,
+                                _desc('|1 - |a|/g| where the accel weight reaches 0 [-]',
+                                      0.01, 10.0)),
+            gravity=f('gravity', dp.gravity, _desc('gravity magnitude [m/s^2]', 1.0, 20.0)),
+            integral_limit=f('integral_limit', dp.integral_limit,
+                             _desc('max gyro bias estimate per axis [rad/s]', 0.0, 10.0)),
+            declination=f('declination', dp.declination,
+                          _desc('magnetic declination, east positive [rad]', -math.pi, math.pi)),
+            use_mag=f('use_mag', dp.use_mag, _desc('use the magnetometer for yaw')),
+            second_order=f('second_order', dp.second_order,
+                           _desc('second-order kinematic update (false = thesis eq. 3.32)')),
+        )
+        self.params = dcm.DcmParams(**{k: v.value for k, v in p.items()})
+        self.max_dt = f('max_dt', 0.1, _desc(
+            'longer stamp gaps are not integrated [s]', 0.001, 10.0)).value
+        self.mag_timeout = f('mag_timeout', 0.5, _desc(
+            'magnetometer samples older than this are not used [s]', 0.0, 10.0)).value
+        self.init_mag_wait = f('init_mag_wait', 1.0, _desc(
+            'wait this long for a magnetometer sample before initialising without one [s]',
+            0.0, 60.0)).value
+        self.reset_jump = f('reset_on_backwards_jump', 1.0, _desc(
+            'a stamp this far backwards is a time reset: re-initialise [s]', 0.0, 1e6)).value
+        sd_rp = f('orientation_stddev_rp', 0.02, _desc(
+            'reported roll/pitch standard deviation [rad]', 0.0, 10.0)).value
+        sd_y = f('orientation_stddev_yaw', 0.05, _desc(
+            'reported yaw standard deviation [rad]', 0.0, 10.0)).value
+        self.cov = [sd_rp ** 2, 0.0, 0.0, 0.0, sd_rp ** 2, 0.0, 0.0, 0.0, sd_y ** 2]
+        self.limits = dict(
+            gyro_limit=f('gyro_limit', dcm.GYRO_LIMIT, _desc(
+                'gyro magnitudes above this are rejected [rad/s]', 0.0, 1e3)).value,
+            accel_limit=f('accel_limit', dcm.ACCEL_LIMIT, _desc(
+                'accel magnitudes above this are rejected [m/s^2]', 0.0, 1e4)).value,
+            mag_limit=f('mag_limit', dcm.MAG_LIMIT, _desc(
+                'magnetic field magnitudes above this are rejected [T]', 0.0, 1.0)).value)
+
+        self.state = None
+        self.last_t = None
+        self.first_t = None
+        self.mag = None         # (t, (x, y, z))
+        self._warned = set()
+        self.pub = self.create_publisher(Imu, '/imu/data', qos_profile_sensor_data)
+        self.create_subscription(Imu, '/imu/data_raw', self.on_imu, qos_profile_sensor_data)
+        self.create_subscription(MagneticField, '/imu/mag', self.on_mag, qos_profile_sensor_data)
+
+    def warn_once(self, kind, text):
+        if kind not in self._warned:
+            self._warned.add(kind)
+            self.get_logger().warning(f'{text} (further such samples are dropped silently)')
+
+    def on_mag(self, msg: MagneticField):
+        m = cv.vec3(msg.magnetic_field)
+        problem = dcm.sample_problem(None, None, m, **self.limits)
+        if problem is None and math.sqrt(sum(c * c for c in m)) <= 0.0:
+            problem = 'zero mag'
+        if problem:
+            self.warn_once('mag:' + problem, f'/imu/mag: {problem}; sample dropped')
+            return
+        self.mag = (cv.stamp_to_sec(msg.header.stamp), m)
+
+    def _mag_for(self, t):
+        if self.mag is None:
+            return None
+        tm, m = self.mag
+        return m if abs(t - tm) <= self.mag_timeout else None
+
+    def on_imu(self, msg: Imu):
+        t = cv.stamp_to_sec(msg.header.stamp)
+        gyro = cv.vec3(msg.angular_velocity)
+        accel = cv.vec3(msg.linear_acceleration)
+        problem = dcm.sample_problem(gyro, accel, None, **self.limits)
+        if problem:
+            self.warn_once('imu:' + problem, f'/imu/data_raw: {problem}; sample dropped')
+            return
+        mag = self._mag_for(t)
+        if self.state is None:
+            self._initialise(t, accel, mag, msg)
+            return
+        dt = t - self.last_t
+        if dt <= 0.0:
+            if dt < -self.reset_jump:
+                self.get_logger().warning(
+                    f'/imu/data_raw stamp jumped back {-dt:.3f} s: time reset, '
+                    're-initialising the attitude')
+                self.state = None
+                self.first_t = None
+                self._initialise(t, accel, mag, msg)
+                return
+            kind = 'repeated' if dt == 0.0 else 'backwards'
+            self.warn_once('imu:' + kind, f'/imu/data_raw: {kind} stamp ({dt * 1e3:.3f} ms); '
+                           'sample dropped')
+            return
+        self.last_t = t
+        if dt > self.max_dt:
+            self.warn_once('imu:gap', f'/imu/data_raw: gap of {dt:.3f} s > max_dt '
+                           f'{self.max_dt:.3f} s not integrated; estimate resumes')
+            self.pub.publish(cv.imu_estimate_msg(msg, self.state, self.cov))
+            return
+        self.state = dcm.update(self.state, gyro, accel, mag, dt, self.params)
+        self.pub.publish(cv.imu_estimate_msg(msg, self.state, self.cov))
+
+    def _initialise(self, t, accel, mag, msg):
+        if self.first_t is None:
+            self.first_t = t
+        if mag is None and self.params.use_mag and t - self.first_t < self.init_mag_wait:
+            return      # wait a little for a magnetometer sample
+        try:
+            self.state = dcm.initial_state(accel, mag if self.params.use_mag else None,
+                                           self.params)
+        except ValueError as exc:
+            self.warn_once('imu:init', f'cannot initialise from /imu/data_raw: {exc}')
+            return
+        if mag is None and self.params.use_mag:
+            self.get_logger().warning('no /imu/mag sample: initialised with yaw = 0')
+        r, p, y = dcm.euler_zyx(self.state.r)
+        self.get_logger().info(f'attitude initialised: roll {math.degrees(r):.1f} pitch '
+                               f'{math.degrees(p):.1f} yaw {math.degrees(y):.1f} deg')
+        self.last_t = t
+        self.pub.publish(cv.imu_estimate_msg(msg, self.state, self.cov))
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = DcmNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()

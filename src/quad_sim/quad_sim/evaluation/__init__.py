@@ -1,0 +1,1 @@
+"""Evaluation of recorded flights: estimator errors, latency, tracking and control statistics."""

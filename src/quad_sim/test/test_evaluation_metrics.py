@@ -1,0 +1,65 @@
+"""Evaluation numerics: Euler conversion, interpolation, statistics, step responses."""
+import numpy as np
+import pytest
+from quad_sim.evaluation import metrics
+from scipy.spatial.transform import Rotation
+
+
+def test_euler_roundtrip_and_convention():
+    rng = np.random.default_rng(1)
+    e = np.column_stack([rng.uniform(-170, 170, 200), rng.uniform(-80, 80, 200),
+                         rng.uniform(-170, 170, 200)])
+    q = metrics.euler_deg_to_quat(e)
+    np.testing.assert_allclose(metrics.quat_to_euler_deg(q), e, atol=1e-9)
+    # Z-Y-X: yaw 90° turns body x onto map y (ENU north); roll 90° turns body y onto map z.
+    r = Rotation.from_quat(metrics.euler_deg_to_quat([[0, 0, 90]])[0])
+    np.testing.assert_allclose(r.apply([1, 0, 0]), [0, 1, 0], atol=1e-12)
+    r = Rotation.from_quat(metrics.euler_deg_to_quat([[90, 0, 0]])[0])
+    np.testing.assert_allclose(r.apply([0, 1, 0]), [0, 0, 1], atol=1e-12)
+
+
+def test_errors_against_interpolated_reference():
+    t = np.linspace(0, 10, 1001)
+    truth_e = np.column_stack([10 * np.sin(t), 5 * np.cos(t), 30 * t - 150])  # yaw wraps
+    truth = metrics.Series(t, metrics.euler_deg_to_quat(truth_e))
+    te = np.linspace(0.05, 9.95, 300)
+    est_e = np.column_stack([10 * np.sin(te) + 0.5, 5 * np.cos(te) - 0.2, 30 * te - 150 + 1.0])
+    est = metrics.Series(te, metrics.euler_deg_to_quat(est_e))
+    _, err = metrics.attitude_errors(est, truth)
+    s = metrics.axis_stats(err)
+    assert s['roll']['mean_deg'] == pytest.approx(0.5, abs=0.01)
+    assert s['pitch']['mean_deg'] == pytest.approx(-0.2, abs=0.01)
+    assert s['yaw']['mean_deg'] == pytest.approx(1.0, abs=0.01)  # across the ±180° wrap
+    assert s['yaw']['std_deg'] < 0.01
+    assert s['roll']['rms_deg'] == pytest.approx(np.hypot(s['roll']['mean_deg'],
+                                                          s['roll']['std_deg']))
+
+
+def test_step_response_and_settling():
+    t = np.linspace(0, 5, 5001)
+    wn, zeta = 6.0, 0.6
+    wd = wn * np.sqrt(1 - zeta ** 2)
+    y = 1 - np.exp(-zeta * wn * t) * (np.cos(wd * t) + zeta / np.sqrt(1 - zeta ** 2)
+                                      * np.sin(wd * t))
+    r = metrics.step_response(t, 10 * y, 0.0, 0.0, 10.0, 5.0)
+    expected = 100 * np.exp(-zeta * np.pi / np.sqrt(1 - zeta ** 2))
+    assert r['overshoot_pct'] == pytest.approx(expected, rel=0.01)
+    assert 0.8 < r['settling_s'] < 1.2  # ≈ 4 / (zeta wn) for 2 %
+
+
+def test_change_times_and_settled_mask():
+    t = np.arange(0, 10, 0.1)
+    ref = np.zeros((len(t), 3))
+    ref[t >= 3.0, 2] = 30.0
+    ref[t >= 6.0, 2] = -30.0
+    ch = metrics.change_times(t, ref)
+    assert ch == pytest.approx([3.0, 6.0])
+    mask = metrics.settled_mask(t, ch, 1.0, t_start=0.0)
+    assert not mask[(t >= 3.0) & (t < 4.0)].any() and mask[(t > 4.05) & (t < 5.95)].all()
+    assert not mask[t < 1.0].any()
+
+
+def test_tum_format():
+    lines = metrics.tum_lines([1.5], [[0, 0, 0, 1]], [[1, 2, 3]])
+    assert lines == ['1.500000000 1.000000 2.000000 3.000000 0.000000000 0.000000000 '
+                     '0.000000000 1.000000000']

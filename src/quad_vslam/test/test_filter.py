@@ -1,0 +1,186 @@
+"""The filter on synthetic and real frames; feature-initialisation covariance by Monte Carlo."""
+import glob
+import os
+
+import numpy as np
+import pytest
+
+from quad_vslam import features as feat
+from quad_vslam import quaternion as quat
+from quad_vslam import slam
+from quad_vslam.calibration import load_calibration
+from quad_vslam.camera_model import CameraModel
+
+from scene import BoxScene, camera_pose, gimbal_attitude  # noqa: I100
+
+DESK = '/work/shared/data/monoslam_desk'
+
+
+def test_feature_init_covariance_monte_carlo():
+    cam = CameraModel(640, 480, 500.0, 500.0, 320.0, 240.0, [-0.2, 0.05, 0, 0, 0])
+    rng = np.random.default_rng(1)
+    r = np.array([0.2, -0.1, 0.05])
+    q = quat.normalize(np.array([0.95, 0.05, 0.2, -0.1]))
+    uv = np.array([500.0, 120.0])
+    # camera covariance on r and q (small so that linearisation holds)
+    Pc = np.zeros((13, 13))
+    A = rng.normal(size=(7, 7)) * 0.01
+    Pc[:7, :7] = A @ A.T
+    Pc[7:, 7:] = np.eye(6) * 1e-2
+    pixel_var, rho_var = 0.25, 0.5
+    h, Jh = cam.ray(uv[None], jacobian=True)
+    y, dy_dr, dy_dq, dy_dh = feat.init_from_ray(r, q, h[0], 0.1)
+    Jc = np.zeros((6, 13))
+    Jc[:, :3] = dy_dr
+    Jc[:, 3:7] = dy_dq
+    P = feat.augment_covariance(Pc, Jc, dy_dh @ Jh[0], pixel_var, rho_var)
+    n = 20000
+    L = np.linalg.cholesky(Pc[:7, :7] + 1e-15 * np.eye(7))
+    samples = np.empty((n, 6))
+    dxs = rng.normal(size=(n, 7)) @ L.T
+    for k in range(n):
+        rr = r + dxs[k, :3]
+        qq = q + dxs[k, 3:7]        # the filter's additive quaternion error
+        pix = uv + rng.normal(0, np.sqrt(pixel_var), 2)
+        yy = feat.init_from_ray(rr, qq, cam.ray(pix[None])[0], 0.1)[0]
+        samples[k] = yy
+    samples[:, 5] += rng.normal(0, np.sqrt(rho_var), n)
+    C = np.cov(samples.T)
+    Pyy = P[13:, 13:]
+    np.testing.assert_allclose(np.sqrt(np.diag(C)), np.sqrt(np.diag(Pyy)), rtol=0.05)
+    corr = C / np.sqrt(np.outer(np.diag(C), np.diag(C)))
+    corr_p = Pyy / np.sqrt(np.outer(np.diag(Pyy), np.diag(Pyy)))
+    np.testing.assert_allclose(corr, corr_p, atol=0.05)
+    # cross-covariance with the camera pose
+    cross = (samples - samples.mean(0)).T @ dxs / n
+    np.testing.assert_allclose(cross, P[13:, :7], atol=0.05 * np.sqrt(np.max(np.diag(Pyy))
+                                                                      * np.max(np.diag(Pc))))
+
+
+def test_align_reset_and_frames():
+    cam = CameraModel(320, 240, 250.0, 250.0, 160.0, 120.0)
+    v = slam.Vslam(cam)
+    # without align: base_link level at zero yaw, camera looking along map +x
+    np.testing.assert_allclose(v.attitude(), quat.IDENTITY, atol=1e-12)
+    R_map_cam = quat.to_rotation(quat.mul(v.q_map_W, v.x[3:7]))
+    np.testing.assert_allclose(R_map_cam[:, 2], [1, 0, 0], atol=1e-12)   # optical z = east
+    np.testing.assert_allclose(R_map_cam[:, 1], [0, 0, -1], atol=1e-12)  # optical y = down
+    q_imu = quat.from_euler_rpy(0.1, -0.2, 1.0)
+    v.align(q_imu)
+    assert quat.angle_between(v.attitude(), q_imu) < 1e-12
+    v.x[3:7] = quat.from_euler_rpy(0.05, 0.0, 0.0)      # the filter rotated its camera
+    q_now = v.attitude()
+    v.reset()
+    assert quat.angle_between(v.attitude(), q_now) < 1e-12
+    assert v.reset_count == 1 and len(v.feats) == 0
+    with pytest.raises(ValueError):
+        v.feed_frame(0.0, np.zeros((100, 100), np.uint8))
+    img = np.zeros((240, 320), np.uint8)
+    v.feed_frame(1.0, img)
+    with pytest.raises(ValueError):
+        v.feed_frame(1.0, img)
+
+
+def _run_synthetic(cam, scene, duration, rate, cfg=None, noise=2.0):
+    v = slam.Vslam(cam, cfg)
+    q0 = gimbal_attitude(0.0)
+    v.align(q0)
+    errs, nees, states, matched = [], [], [], []
+    for k in range(int(duration * rate)):
+        t = k / rate
+        q_true = gimbal_attitude(t)
+        R_wc, C = camera_pose(q_true)
+        img = scene.render(R_wc, C, noise)
+        res = v.feed_frame(t, img)
+        # attitude error in the map frame, small angle
+        dq = quat.mul(q_true, quat.conj(res.q_map_body))
+        e = quat.to_rotvec(dq)
+        errs.append(np.degrees(quat.to_euler_rpy(res.q_map_body)
+                               - quat.to_euler_rpy(q_true)))
+        Ca = res.cov6[3:, 3:]
+        nees.append(float(e @ np.linalg.solve(Ca + 1e-14 * np.eye(3), e)))
+        states.append(res.state)
+        matched.append(res.features_matched)
+    errs = (np.asarray(errs) + 180.0) % 360.0 - 180.0
+    return errs, np.asarray(nees), np.asarray(states), np.asarray(matched)
+
+
+def test_synthetic_gimbal_recovers_rotation():
+    cam = CameraModel(320, 240, 250.0, 250.0, 159.5, 119.5, [-0.15, 0.03, 0, 0, 0])
+    scene = BoxScene(cam)
+    errs, nees, states, matched = _run_synthetic(cam, scene, duration=6.0, rate=30.0)
+    rms = np.sqrt(np.mean(errs[5:] ** 2, axis=0))
+    assert np.count_nonzero(states == slam.LOST) == 0
+    assert np.median(matched) >= 6
+    assert np.all(rms < [0.5, 0.5, 0.8]), rms
+    assert np.max(np.abs(errs)) < 2.0
+
+
+def test_synthetic_gimbal_consistency():
+    # With R matching the real matching noise of the rendered images (~1 px²) the filter is
+    # consistent: mean attitude NEES (3 dof) near or below 3, never far above.
+    cam = CameraModel(320, 240, 250.0, 250.0, 159.5, 119.5)
+    scene = BoxScene(cam, seed=5)
+    cfg = slam.VslamConfig(pixel_var=1.0)
+    errs, nees, states, matched = _run_synthetic(cam, scene, 4.0, 30.0, cfg)
+    assert np.count_nonzero(states == slam.LOST) == 0
+    assert 0.1 < np.mean(nees[10:]) < 6.0, np.mean(nees[10:])
+    assert np.percentile(nees[10:], 95) < 12.0
+
+
+def test_divergence_detection_and_reinit():
+    cam = CameraModel(320, 240, 250.0, 250.0, 159.5, 119.5)
+    scene = BoxScene(cam)
+    v = slam.Vslam(cam)
+    for k in range(5):
+        R_wc, C = camera_pose(quat.IDENTITY)
+        res = v.feed_frame(k / 30, scene.render(R_wc, C, 1.0))
+    assert res.state == slam.TRACKING
+    q_before = v.attitude()
+    v.P[20, 20] = np.nan                      # corrupt the covariance
+    res = v.feed_frame(5 / 30, scene.render(R_wc, C, 1.0))
+    assert res.state == slam.LOST
+    assert v.reset_count == 1
+    assert quat.angle_between(res.q_map_body, q_before) < 1e-6
+    res = v.feed_frame(6 / 30, scene.render(R_wc, C, 1.0))
+    res = v.feed_frame(7 / 30, scene.render(R_wc, C, 1.0))
+    assert res.state == slam.TRACKING
+    # a black image loses every feature → LOST after lost_frames, then re-initialised
+    black = np.zeros((240, 320), np.uint8)
+    states = [v.feed_frame(8 / 30 + k / 30, black).state for k in range(v.cfg.lost_frames)]
+    assert states[-1] == slam.LOST and slam.LOST not in states[:-1]
+
+
+def test_cartesian_conversion_runs():
+    cam = CameraModel(320, 240, 250.0, 250.0, 159.5, 119.5)
+    scene = BoxScene(cam)
+    cfg = slam.VslamConfig(cartesian_conversion=True, linearity_threshold=0.5)
+    v = slam.Vslam(cam, cfg)
+    for k in range(75):
+        # translate sideways so that depths become observable
+        R_wc, _ = camera_pose(quat.IDENTITY)
+        C = np.array([0.0, 0.15 * np.sin(k / 15), 0.05 * np.sin(k / 11)])
+        res = v.feed_frame(k / 30, scene.render(R_wc, C, 1.0))
+        assert res.state != slam.LOST
+    assert any(f.kind == 1 for f in v.feats)
+    n = 13 + sum(f.dim for f in v.feats)
+    assert v.x.size == n and v.P.shape == (n, n)
+    assert quat.angle_between(v.attitude(), quat.IDENTITY) < np.radians(1.5)
+
+
+@pytest.mark.skipif(not os.path.isdir(DESK), reason='monoslam_desk data not present')
+def test_real_frames_monoslam_desk():
+    cal = load_calibration(os.path.join(DESK, 'camera.yaml'))
+    import cv2
+    v = slam.Vslam(cal.model())
+    files = sorted(glob.glob(os.path.join(DESK, 'frames', '*.png')))[:150]
+    states, matched, pred = [], [], []
+    for k, fn in enumerate(files):
+        res = v.feed_frame(k / 30.0, cv2.imread(fn, cv2.IMREAD_GRAYSCALE))
+        states.append(res.state)
+        matched.append(res.features_matched)
+        pred.append(res.features_predicted)
+    states = np.asarray(states)
+    assert np.count_nonzero(states == slam.LOST) <= 2
+    assert np.median(matched) >= 8
+    assert np.sum(matched) / max(1, np.sum(pred)) > 0.8

@@ -1,0 +1,264 @@
+"""Integration tests of dcm_node and controller_node: real executables, synthetic topics."""
+import math
+import time
+
+from geometry_msgs.msg import PoseStamped
+from harness import RosGraph
+import numpy as np
+from quad_attitude import dcm
+from quad_interfaces.msg import ControllerStatus, MotorCommand, RcChannels
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import Imu, MagneticField
+
+G = 9.80665
+MAG_W = np.array([0.0, 2.2e-5, -4.1e-5])     # Earth field in ENU, north = +y [T]
+RELIABLE = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
+STATUS_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
+BEST_EFFORT = QoSProfile(depth=500, reliability=ReliabilityPolicy.BEST_EFFORT)
+
+
+def _stamp(msg, t):
+    msg.header.stamp.sec = int(math.floor(t))
+    msg.header.stamp.nanosec = int(round((t - math.floor(t)) * 1e9))
+    if msg.header.stamp.nanosec >= 1000000000:
+        msg.header.stamp.sec += 1
+        msg.header.stamp.nanosec -= 1000000000
+    msg.header.frame_id = 'base_link'
+    return msg
+
+
+def _t(msg):
+    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+
+
+def _raw(t, r, gyro=(0.0, 0.0, 0.0), accel=None):
+    m = _stamp(Imu(), t)
+    a = r.T @ [0.0, 0.0, G] if accel is None else accel
+    m.angular_velocity.x, m.angular_velocity.y, m.angular_velocity.z = (float(x) for x in gyro)
+    m.linear_acceleration.x, m.linear_acceleration.y, m.linear_acceleration.z = \
+        (float(x) for x in a)
+    m.orientation_covariance[0] = -1.0
+    return m
+
+
+def _mag(t, r):
+    m = _stamp(MagneticField(), t)
+    b = r.T @ MAG_W
+    m.magnetic_field.x, m.magnetic_field.y, m.magnetic_field.z = (float(x) for x in b)
+    return m
+
+
+def _rpy(msg):
+    q = msg.orientation
+    return np.degrees(dcm.euler_zyx(dcm.matrix_from_quat([q.x, q.y, q.z, q.w])))
+
+
+def _wait_sub(g, *pubs):
+    for p in pubs:
+        assert g.wait_for_subscriber(p, timeout=15.0), 'node did not subscribe'
+
+
+def test_dcm_node_level_tilted_and_bad_input(tmp_path):
+    with RosGraph(tmp_path) as g:
+        a = g.start('quad_attitude', 'dcm_node', name='dcm_a')
+        b = g.start('quad_attitude', 'dcm_node', name='dcm_b',
+                    remap={'/imu/data_raw': '/b/imu/data_raw', '/imu/mag': '/b/imu/mag',
+                           '/imu/data': '/b/imu/data'})
+        out_a = g.collect('/imu/data', Imu, qos=BEST_EFFORT)
+        out_b = g.collect('/b/imu/data', Imu, qos=BEST_EFFORT)
+        raw_a = g.publisher('/imu/data_raw', Imu, RELIABLE)
+        mag_a = g.publisher('/imu/mag', MagneticField, RELIABLE)
+        raw_b = g.publisher('/b/imu/data_raw', Imu, RELIABLE)
+        mag_b = g.publisher('/b/imu/mag', MagneticField, RELIABLE)
+        _wait_sub(g, raw_a, mag_a, raw_b, mag_b)
+
+        r_level = dcm.matrix_from_euler(0.0, 0.0, math.pi / 2)    # level, facing north
+        r_tilt = dcm.matrix_from_euler(math.radians(15), math.radians(-10), math.radians(30))
+        good = []
+        bad = set()
+        t = 100.0
+        for k in range(300):
+            t = 100.0 + k * 0.005
+            if k % 4 == 0:
+                mag_a.publish(_mag(t, r_level))
+                mag_b.publish(_mag(t, r_tilt))
+            raw_a.publish(_raw(t, r_level))
+            raw_b.publish(_raw(t, r_tilt))
+            good.append(t)
+            if k == 150:
+                # bad samples between good ones: NaN, Inf, absurd, repeated, backwards
+                for i, m in enumerate([
+                        _raw(t + 0.001, r_level, gyro=(math.nan, 0, 0)),
+                        _raw(t + 0.002, r_level, accel=(0, math.inf, G)),
+                        _raw(t + 0.003, r_level, gyro=(500.0, 0, 0)),
+                        _raw(t + 0.004, r_level, accel=(0, 0, 1e5))]):
+                    raw_a.publish(m)
+                    bad.add(round(_t(m), 6))
+                    time.sleep(0.003)   # sensor-data QoS keeps 5: do not burst
+                raw_a.publish(_raw(t, r_level, gyro=(1.0, 0, 0)))        # repeated stamp
+                time.sleep(0.003)
+                raw_a.publish(_raw(t - 0.0525, r_level, gyro=(1.0, 0, 0)))  # backwards
+                bad.add(round(t - 0.0525, 6))
+                bad_mag = _mag(t, r_level)
+                bad_mag.magnetic_field.x = math.nan
+                mag_a.publish(bad_mag)
+            time.sleep(0.002)
+        # gap of 0.5 s, then more level samples
+        for k in range(100):
+            tg = t + 0.5 + k * 0.005
+            if k % 4 == 0:
+                mag_a.publish(_mag(tg, r_level))
+            raw_a.publish(_raw(tg, r_level))
+            time.sleep(0.002)
+        last = round(tg, 6)
+        assert out_a.wait_for(1, timeout=10.0, predicate=lambda m: round(_t(m), 6) == last), \
+            a.tail()
+        assert out_b.wait_for(200, timeout=10.0), b.tail()
+        g.assert_running(a, b)
+
+        stamps = [round(_t(m), 6) for m in out_a.msgs]
+        assert not bad & set(stamps), 'a bad sample produced an output'
+        assert all(s2 > s1 for s1, s2 in zip(stamps, stamps[1:])), 'stamps not increasing'
+        assert len(stamps) > 300                   # good samples come through
+        for m in out_a.msgs:
+            rpy = _rpy(m)
+            assert abs(rpy[0]) < 0.5 and abs(rpy[1]) < 0.5 and abs(rpy[2] - 90.0) < 0.5, rpy
+            assert m.orientation_covariance[0] > 0 and m.header.frame_id == 'base_link'
+        for m in out_b.msgs:
+            np.testing.assert_allclose(_rpy(m), [15.0, -10.0, 30.0], atol=0.5)
+        # linear acceleration passes through
+        np.testing.assert_allclose([out_b.msgs[-1].linear_acceleration.x,
+                                    out_b.msgs[-1].linear_acceleration.z],
+                                   (r_tilt.T @ [0, 0, G])[[0, 2]], atol=1e-9)
+        log = a.output()
+        for text in ('non-finite gyro', 'non-finite accel', 'absurd gyro', 'absurd accel',
+                     'repeated stamp', 'backwards stamp', 'gap of', 'non-finite mag'):
+            assert log.count(text) == 1, f'{text!r} warned {log.count(text)} times\n{log}'
+
+
+class _Feeder:
+    """Publishes /imu/data_raw, /imu/data, /rc/in and /vslam/pose with synthetic stamps."""
+
+    def __init__(self, g):
+        self.raw = g.publisher('/imu/data_raw', Imu, RELIABLE)
+        self.imu = g.publisher('/imu/data', Imu, RELIABLE)
+        self.rc = g.publisher('/rc/in', RcChannels, RELIABLE)
+        self.pose = g.publisher('/vslam/pose', PoseStamped, RELIABLE)
+        _wait_sub(g, self.raw, self.imu, self.rc, self.pose)
+        self.t = 50.0
+        self.stamps = []
+
+    def run(self, n, ch=None, imu_rpy=(0, 0, 0), vision_rpy=None, gyro=(0, 0, 0)):
+        r_imu = dcm.matrix_from_euler(*imu_rpy)
+        q_imu = dcm.quat_from_matrix(r_imu)
+        for k in range(n):
+            self.t += 0.005
+            if ch is not None and k % 4 == 0:
+                m = _stamp(RcChannels(), self.t)
+                m.channels_us = [int(c) for c in ch]
+                m.rssi = 255
+                self.rc.publish(m)
+            if vision_rpy is not None and k % 20 == 0:
+                p = _stamp(PoseStamped(), self.t)
+                p.header.frame_id = 'map'
+                q = dcm.quat_from_matrix(dcm.matrix_from_euler(*vision_rpy))
+                o = p.pose.orientation
+                o.x, o.y, o.z, o.w = (float(x) for x in q)
+                self.pose.publish(p)
+            est = _raw(self.t, r_imu, gyro=gyro)
+            est.orientation.x, est.orientation.y, est.orientation.z, est.orientation.w = \
+                (float(x) for x in q_imu)
+            est.orientation_covariance[0] = 1e-4
+            self.imu.publish(est)
+            time.sleep(0.001)
+            self.raw.publish(_raw(self.t, r_imu, gyro=gyro))
+            self.stamps.append(round(self.t, 6))
+            time.sleep(0.002)
+        return round(self.t, 6)
+
+
+def test_controller_node(tmp_path):
+    with RosGraph(tmp_path) as g:
+        c = g.start('quad_attitude', 'controller_node',
+                    params={'failsafe_disarm_s': 0.5, 'vision_timeout': 0.3, 'rc_timeout': 0.5})
+        cmds = g.collect('/motors/command', MotorCommand, qos=RELIABLE)
+        status = g.collect('/controller/status', ControllerStatus, qos=STATUS_QOS)
+        f = _Feeder(g)
+        deadline = time.monotonic() + 15.0      # until the command topic is matched both ways
+        while len(cmds) == 0 and time.monotonic() < deadline:
+            f.run(1)
+            time.sleep(0.05)
+        assert len(cmds) > 0, c.tail()
+        warm = len(f.stamps)
+
+        def wait_cmd(stamp):
+            ok = cmds.wait_for(1, timeout=10.0, predicate=lambda m: round(_t(m), 6) == stamp)
+            assert ok, c.tail()
+            return [m for m in cmds.msgs if round(_t(m), 6) == stamp][-1]
+
+        def last_status():
+            assert status.wait_for(1, timeout=5.0)
+            return status.msgs[-1]
+
+        # 1. no RC yet: disarmed, all motors at minimum, every stamp answered
+        last = f.run(20)
+        m = wait_cmd(last)
+        assert list(m.pwm_us) == [1000] * 4 and not m.armed
+        # 2. RC with throttle low: still minimum
+        low = [1500, 1500, 1000, 1500, 1000, 1000]
+        m = wait_cmd(f.run(40, ch=low))
+        assert list(m.pwm_us) == [1000] * 4 and not m.armed
+        # 3. throttle near hover, level: armed, equal rotors at the collective
+        hover = [1500, 1500, 1400, 1500, 1000, 1000]
+        m = wait_cmd(f.run(40, ch=hover))
+        assert m.armed and int(max(m.pwm_us)) - int(min(m.pwm_us)) <= 2
+        assert 1390 <= m.pwm_us[0] <= 1410
+        st = last_status()
+        assert st.source_active == ControllerStatus.SOURCE_IMU and st.armed
+        assert not st.rc_failsafe
+        # stamp echo: every raw stamp so far has exactly its command
+        got = [round(_t(x), 6) for x in cmds.msgs]
+        assert set(f.stamps[warm:]) <= set(got)
+        assert set(got) <= set(f.stamps) and len(got) == len(set(got))
+
+        # 4. IMU says rolled +10 deg: roll correction speeds up the right rotor (2)
+        m = wait_cmd(f.run(20, ch=hover, imu_rpy=(math.radians(10), 0, 0)))
+        assert int(m.pwm_us[1]) > int(m.pwm_us[3]) + 10
+
+        # 5. channel 5 high: vision (rolled -10 deg) becomes the source
+        vis = [1500, 1500, 1400, 1500, 2000, 1000]
+        m = wait_cmd(f.run(40, ch=vis, vision_rpy=(math.radians(-10), 0, 0)))
+        assert int(m.pwm_us[3]) > int(m.pwm_us[1]) + 10
+        st = last_status()
+        assert st.source_requested == ControllerStatus.SOURCE_VISION
+        assert st.source_active == ControllerStatus.SOURCE_VISION and not st.vision_stale
+
+        # 6. vision stops: after 0.3 s of stamps the IMU (level) takes over
+        m = wait_cmd(f.run(120, ch=vis))
+        st = last_status()
+        assert st.vision_stale and st.source_active == ControllerStatus.SOURCE_IMU
+        assert st.source_requested == ControllerStatus.SOURCE_VISION
+        assert abs(int(m.pwm_us[1]) - int(m.pwm_us[3])) < 10
+        # 7. a NaN gyro sample is answered (last command repeated), node stays up
+        f.raw.publish(_raw(f.t + 0.001, np.eye(3), gyro=(math.nan, 0, 0)))
+        wait_cmd(round(f.t + 0.001, 6))
+        f.t += 0.001
+
+        # 8. RC lost: failsafe with limited throttle, then motors stop after 0.5 s
+        high = [1500, 1500, 1600, 1500, 1000, 1000]
+        wait_cmd(f.run(20, ch=high))
+        m = wait_cmd(f.run(130))            # 0.65 s without RC: failsafe active
+        st = last_status()
+        assert st.rc_failsafe
+        assert any(x.armed and max(x.pwm_us) <= 1310 for x in cmds.msgs[-80:])
+        m = wait_cmd(f.run(100))            # beyond rc_timeout + failsafe_disarm_s: stopped
+        assert list(m.pwm_us) == [1000] * 4 and not m.armed
+        # 9. RC back: failsafe cleared, armed again
+        m = wait_cmd(f.run(40, ch=hover))
+        assert m.armed and 1390 <= m.pwm_us[0] <= 1410
+        assert not last_status().rc_failsafe
+        g.assert_running(c)
+        log = c.output()
+        assert log.count('vision pose stale') == 1
+        assert log.count('RC lost') == 1 and 'non-finite gyro' in log

@@ -1,0 +1,171 @@
+"""camera_node + vslam_node over real topics: monoslam_desk playback, bad frames, services."""
+import os
+import time
+
+from geometry_msgs.msg import PoseStamped
+from harness import RosGraph
+import numpy as np
+import pytest
+from quad_interfaces.msg import VslamStatus
+from rclpy.qos import qos_profile_sensor_data
+from sensor_msgs.msg import CameraInfo, Image, Imu
+from std_srvs.srv import Trigger
+
+DESK = '/work/shared/data/monoslam_desk'
+pytestmark = pytest.mark.skipif(not os.path.isdir(DESK), reason='monoslam_desk data missing')
+
+
+def _stamp(s):
+    return s.sec * 1_000_000_000 + s.nanosec
+
+
+def _rotation_angle_deg(q1, q2):
+    d = abs(q1.x * q2.x + q1.y * q2.y + q1.z * q2.z + q1.w * q2.w)
+    return np.degrees(2 * np.arccos(min(1.0, d)))
+
+
+def test_desk_playback_and_services(tmp_path):
+    with RosGraph(tmp_path) as g:
+        images = g.collect('/camera/image_raw', Image, qos=qos_profile_sensor_data)
+        infos = g.collect('/camera/camera_info', CameraInfo, qos=qos_profile_sensor_data)
+        poses = g.collect('/vslam/pose', PoseStamped)
+        status = g.collect('/vslam/status', VslamStatus)
+        vs = g.start('quad_vslam', 'vslam_node')
+        g.start('quad_vslam', 'camera_node', params={
+            'source': os.path.join(DESK, 'frames'), 'rate': 30.0, 'loop': False,
+            'calibration_file': os.path.join(DESK, 'camera.yaml')})
+        assert status.wait_for(90, timeout=30.0), vs.tail()
+        # services
+        reset = g.wait_for_service(Trigger, '/vslam_node/reset')
+        align = g.wait_for_service(Trigger, '/vslam_node/align_to_imu')
+        assert reset and align
+        r = g.call(reset, Trigger.Request())
+        assert r.success, r.message
+        r = g.call(align, Trigger.Request())
+        assert not r.success and 'imu' in r.message.lower()
+        imu_pub = g.publisher('/imu/data', Imu, qos=qos_profile_sensor_data)
+        assert g.wait_for_subscriber(imu_pub)
+        imu = Imu()
+        imu.header.frame_id = 'base_link'
+        # roll 10°, yaw 40°
+        imu.orientation.x, imu.orientation.y = 0.08217, 0.02991
+        imu.orientation.z, imu.orientation.w = 0.33722, 0.93727
+        t_align = None
+        for _ in range(20):
+            imu.header.stamp = g.node.get_clock().now().to_msg()
+            imu_pub.publish(imu)
+            time.sleep(0.05)
+        r = g.call(align, Trigger.Request())
+        assert r.success, r.message
+        t_align = g.node.get_clock().now().nanoseconds
+        n_before = len(poses)
+        assert poses.wait_for(n_before + 5, timeout=10.0)
+        g.assert_running()
+
+    # the stream: stamps, frames, content
+    st = list(status.msgs)
+    ps = list(poses.msgs)
+    img_stamps = {_stamp(m.header.stamp) for m in images.msgs}
+    info_stamps = {_stamp(m.header.stamp) for m in infos.msgs}
+    assert len(img_stamps & info_stamps) >= 0.9 * len(img_stamps)   # same stamp per frame
+    assert all(m.header.frame_id == 'camera_optical' for m in images.msgs[:5])
+    assert all(p.header.frame_id == 'map' for p in ps)
+    assert all(_stamp(p.header.stamp) in img_stamps for p in ps[:50])
+    assert [_stamp(s.header.stamp) for s in st] == sorted(_stamp(s.header.stamp) for s in st)
+    assert {_stamp(s.header.stamp) for s in st} == {_stamp(p.header.stamp) for p in ps}
+    tracking = [s for s in st if s.state == VslamStatus.TRACKING]
+    assert len(tracking) >= 0.9 * len(st)
+    assert sum(s.state == VslamStatus.LOST for s in st) <= 2
+    assert np.median([s.features_matched for s in tracking]) >= 8
+    assert all(0.0 < s.latency_ms < 2000.0 for s in st)
+    assert all(s.processing_time_ms > 0.0 for s in st)
+    assert st[-1].reset_count >= 1                       # the reset service
+    after = [p for p in ps if _stamp(p.header.stamp) > t_align]
+    assert after
+    from geometry_msgs.msg import Quaternion
+    q_imu = Quaternion(x=0.08217, y=0.02991, z=0.33722, w=0.93727)
+    assert _rotation_angle_deg(after[0].pose.orientation, q_imu) < 10.0
+
+
+def _info(w=320, h=240):
+    info = CameraInfo()
+    info.header.frame_id = 'camera_optical'
+    info.width, info.height = w, h
+    info.distortion_model = 'plumb_bob'
+    info.d = [0.0] * 5
+    info.k = [200.0, 0.0, w / 2, 0.0, 200.0, h / 2, 0.0, 0.0, 1.0]
+    info.p = [200.0, 0.0, w / 2, 0.0, 0.0, 200.0, h / 2, 0.0, 0.0, 0.0, 1.0, 0.0]
+    return info
+
+
+def _img(stamp, w=320, h=240, enc='mono8', seed=0):
+    rng = np.random.default_rng(seed)
+    msg = Image()
+    msg.header.stamp = stamp
+    msg.header.frame_id = 'camera_optical'
+    msg.width, msg.height, msg.encoding = w, h, enc
+    ch = {'mono8': 1, 'rgb8': 3, 'yuv422': 2}[enc]
+    data = rng.integers(0, 256, (h // 8, w // 8, ch), dtype=np.uint8)
+    data = np.kron(data, np.ones((8, 8, 1), np.uint8))
+    msg.step = w * ch
+    msg.data = data.tobytes()
+    return msg
+
+
+def test_bad_frames_are_skipped(tmp_path):
+    with RosGraph(tmp_path) as g:
+        status = g.collect('/vslam/status', VslamStatus)
+        vs = g.start('quad_vslam', 'vslam_node')
+        img_pub = g.publisher('/camera/image_raw', Image, qos=qos_profile_sensor_data)
+        info_pub = g.publisher('/camera/camera_info', CameraInfo, qos=qos_profile_sensor_data)
+        assert g.wait_for_subscriber(img_pub) and g.wait_for_subscriber(info_pub)
+        clock = g.node.get_clock()
+
+        def send(img, info=True):
+            if info:
+                i = _info()
+                i.header.stamp = img.header.stamp
+                info_pub.publish(i)
+                time.sleep(0.02)
+            img_pub.publish(img)
+            time.sleep(0.1)
+        send(_img(clock.now().to_msg()), info=False)          # no camera info yet
+        send(_img(clock.now().to_msg(), enc='yuv422'))        # unsupported encoding
+        send(_img(clock.now().to_msg(), w=160, h=120))        # size differs from info
+        assert len(status) == 0
+        good = clock.now().to_msg()
+        send(_img(good))
+        assert status.wait_for(1, timeout=5.0), vs.tail()
+        send(_img(good))                                      # same stamp again
+        older = clock.now().to_msg()
+        older.sec -= 5
+        send(_img(older))                                     # stamp going backwards
+        send(_img(clock.now().to_msg(), enc='rgb8'))          # converted, processed
+        assert status.wait_for(2, timeout=5.0)
+        time.sleep(0.3)
+        assert len(status) == 2
+        g.assert_running(vs)
+        out = vs.output()
+        for text in ('before a valid /camera/camera_info', 'unsupported image encoding',
+                     'does not match camera info', 'not after the previous',
+                     'rgb8 converted'):
+            assert text in out, f'no warning {text!r}:\n{out}'
+        # warned once, not per frame
+        send(_img(clock.now().to_msg(), enc='yuv422'))
+        time.sleep(0.2)
+        assert vs.output().count('unsupported image encoding') == 1
+
+
+def test_camera_node_rejects_corrupt_calibration(tmp_path):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('image_width: 320\nimage_height: 240\ncamera_matrix: {rows: 3, cols: 3, '
+                   'data: [1, 2]}\n')
+    with RosGraph(tmp_path) as g:
+        cam = g.start('quad_vslam', 'camera_node', params={
+            'source': os.path.join(DESK, 'frames'), 'calibration_file': str(bad)})
+        deadline = time.monotonic() + 10.0
+        while cam.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert cam.poll() == 1
+        assert 'camera_matrix' in cam.output()
+        g.stop(cam, expect_code=1)
