@@ -6,6 +6,9 @@ IMU logs come from quad_sim's core (same noise models as sim_node, seeded):
 * rig: the three-axis gimbal with the pivot at the CG, attitude moved by the scripted hand
   (roll/pitch sinusoids within the +-20 deg stops, a yaw sweep). The accelerometer sees
   gravity only: R^T (0, 0, g).
+* rigc: the same with a calibrated accelerometer (initial bias std 0.01 instead of 0.05 m/s^2).
+  On 'rig' every filter sits on the floor set by the accelerometer bias (a tilt error of
+  b/g, which the magnetometer turns into a heading error of tan(inclination) times it).
 * free: free flight, flown by quad_attitude's controller on the true attitude (so the log does
   not depend on any filter under test) with roll/pitch stick sines and yaw steps. The
   accelerometer sees only rotor thrust along body z: (0, 0, T/m).
@@ -39,10 +42,12 @@ from quad_attitude import dcm
 from quad_sim.params import MotorParams, VehicleParams
 from quad_sim.pilot import Scenario
 from quad_sim.rotations import quat_to_euler
+from quad_sim.sensors import ImuNoise
 from quad_sim.simulator import SimConfig, Simulator
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 SKIP_S = 5.0
+CAL_ACCEL_BIAS = 0.01    # 'rigc' log: accelerometer bias after calibration, std per axis [m/s^2]
 
 
 # -- logs ---------------------------------------------------------------------------------
@@ -69,16 +74,17 @@ def _collect(sim, t_end, on_imu=None):
             'mag': np.array(mag), 'q_true': np.array(q_true)}
 
 
-def rig_log(duration, seed):
+def rig_log(duration, seed, accel_bias=None):
     hand = {'t0': 0.5, 'fade': 1.0,
             'roll': [{'amplitude_deg': 9, 'freq_hz': 0.23}, {'amplitude_deg': 4, 'freq_hz': 0.71}],
             'pitch': [{'amplitude_deg': 8, 'freq_hz': 0.17},
                       {'amplitude_deg': 5, 'freq_hz': 0.53, 'phase_deg': 0}],
             'yaw': [{'amplitude_deg': 40, 'freq_hz': 0.05}],
             'yaw_rate_deg_s': 8.0}
+    noise = ImuNoise() if accel_bias is None else ImuNoise(accel_bias_init=accel_bias)
     sim = Simulator(VehicleParams(), MotorParams(),
                     SimConfig(rig='gimbal', camera_enabled=False, seed=seed),
-                    scenario=Scenario({'hand': hand}))
+                    imu_noise=noise, scenario=Scenario({'hand': hand}))
     return _collect(sim, duration)
 
 
@@ -222,9 +228,9 @@ GRIDS = {
                    for kp in (0.5, 1.0, 2.0) for ki in (0.05, 0.2, 0.5)
                    for ky in (0.1, 0.3, 1.0) for kiy in (0.005, 0.02, 0.1)],
     'ahrs.Mahony': [dict(k_P=kp, k_I=ki) for kp in (0.1, 0.3, 0.6, 1.0, 2.0)
-                    for ki in (0.0, 0.02, 0.05, 0.1, 0.3)],
-    'ahrs.Madgwick': [dict(gain=gn) for gn in (0.002, 0.005, 0.01, 0.02, 0.033, 0.05, 0.1,
-                                                0.3)],
+                    for ki in (0.001, 0.02, 0.05, 0.1, 0.3)],
+    'ahrs.Madgwick': [dict(gain=gn)
+                      for gn in (0.002, 0.005, 0.01, 0.02, 0.033, 0.05, 0.1, 0.3)],
     'imufusion': [dict(gain=gn, acceleration_rejection=ar, magnetic_rejection=ar)
                   for gn in (0.02, 0.05, 0.1, 0.25, 0.5, 1.0) for ar in (0.0, 10.0)],
 }
@@ -291,6 +297,7 @@ def main():
     tune = [rig_log(args.duration, seed=11), rig_log(args.duration, seed=12)]
     seeds = list(range(args.seeds))
     logs = {'rig': [rig_log(args.duration, seed=s) for s in seeds],
+            'rigc': [rig_log(args.duration, seed=s, accel_bias=CAL_ACCEL_BIAS) for s in seeds],
             'free': [free_log(args.duration, seed=s) for s in seeds]}
     print(f'logs: {len(seeds)} x {len(logs["rig"][0]["t"])} rig samples and free-flight samples '
           f'at 200 Hz, seeds {seeds} (free flight ended at z = '
@@ -326,6 +333,8 @@ def main():
     dcm_def = results[('rig', 'dcm (ours)', 'default')]
     peers_rig = [r['total_deg'] for (lg, name, _), r in results.items()
                  if lg == 'rig' and name != 'dcm (ours)']
+    print('\nrig = quad_sim default IMU (accel bias std 0.05 m/s^2); rigc = calibrated accel '
+          f'(bias std {CAL_ACCEL_BIAS} m/s^2); free = free flight, accel sees thrust only')
     print(f'\nrig log: our DCM total {ours["rig"]["total_deg"]:.3f} deg tuned / '
           f'{dcm_def["total_deg"]:.3f} default vs best peer {min(peers_rig):.3f} deg; '
           f'{dcm_def["samples_per_s"] / mahony_sps:.1f}x ahrs Mahony samples/s')

@@ -160,8 +160,12 @@ def run_bridge(args, tmp):
     from quad_interfaces.msg import LinkStatus
     from quad_mavlink_bridge import conversions as cv
     from quad_mavlink_bridge.fake_autopilot import ROLL_SEQ_STEP
-    from rclpy.qos import qos_profile_sensor_data
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import Imu, MagneticField
+    # Best effort like the publisher (sensor data QoS), with a deeper local queue than
+    # qos_profile_sensor_data's 5, so a stall of this measuring process on the loaded machine
+    # is not counted as loss of the bridge.
+    sub_qos = QoSProfile(depth=200, reliability=ReliabilityPolicy.BEST_EFFORT)
 
     rx = {'ATTITUDE': [], 'RAW_IMU': []}
 
@@ -176,8 +180,8 @@ def run_bridge(args, tmp):
         rx['RAW_IMU'].append((int(round(m.magnetic_field.x / cv.MGAUSS_TO_TESLA)), t))
 
     with RosGraph(tmp / 'graph') as g:
-        g.node.create_subscription(Imu, '/mavlink/attitude', on_att, qos_profile_sensor_data)
-        g.node.create_subscription(MagneticField, '/imu/mag', on_mag, qos_profile_sensor_data)
+        g.node.create_subscription(Imu, '/mavlink/attitude', on_att, sub_qos)
+        g.node.create_subscription(MagneticField, '/imu/mag', on_mag, sub_qos)
         status = g.collect('/mavlink/status', LinkStatus)
         pub = g.publisher('/vslam/pose', PoseStamped)
         bridge = g.start('quad_mavlink_bridge', 'bridge_node', params={

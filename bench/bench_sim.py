@@ -115,6 +115,24 @@ def best_of(fn, *args, repeats=3):
     return max(fn(*args) for _ in range(repeats))
 
 
+def j_effect(seconds=10.0, dt=1e-3, ctrl_every=5):
+    """Same manoeuvre, quad_sim with the rotor gyroscopic term on vs off (information)."""
+    h = hover_rpm(VEH)
+    quads = [Quadrotor(replace(VEH, gyroscopic=g), MOT, 'free') for g in (False, True)]
+    for q in quads:
+        q.reset(p=(0, 0, 10), rpm=(h,) * 4)
+    ctrl = Pd(VEH)
+    worst = 0.0
+    rpms = [None, None]
+    for k in range(int(round(seconds / dt))):
+        if k % ctrl_every == 0:
+            rpms = [command_to_rpm(ctrl(k * dt, q.q, q.w), True, MOT) for q in quads]
+        for q, r in zip(quads, rpms):
+            q.step(r, dt)
+        worst = max(worst, math.degrees(quat_angle_between(quads[0].q, quads[1].q)))
+    return worst
+
+
 def speed_ours(seconds, imu_rate):
     cfg = SimConfig(physics_rate_hz=1000, imu_rate_hz=imu_rate, camera_enabled=False,
                     rig='free', initial_position=(0, 0, 10.0))
@@ -229,6 +247,10 @@ def main():
           f'(peak roll/pitch {acc["peak_roll_pitch_deg"]:.1f} deg, yaw step 30 deg):')
     print(f'   max {acc["max_err_deg"]:.2e} deg   rms {acc["rms_err_deg"]:.2e} deg   '
           f'(goal <= 0.01 deg)')
+    j_deg = j_effect(10.0)
+    print(f'   (information: quad_sim with vs without the J term on the same manoeuvre differ '
+          f'by up to {j_deg:.3f} deg)')
+    acc['j_term_effect_max_deg'] = j_deg
     ours1k = best_of(speed_ours, secs, 1000.0)
     ours200 = best_of(speed_ours, secs, 200.0)
     rp_def = best_of(speed_rotorpy, secs / 3, None)

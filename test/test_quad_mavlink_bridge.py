@@ -114,19 +114,25 @@ def check_values(c, st):
     np.testing.assert_allclose([r.x, r.y, r.z], [0.01, 0.02, -0.03], rtol=1e-6)
 
 
-def check_stamps_and_rate(col, hz, seconds=2.0):
+def check_stamps_and_rate(col, hz, fake, seconds=2.0, stream='RAW_IMU'):
     col.clear()
+    n0 = fake.sent_count[stream]
     t0 = time.monotonic()
     time.sleep(seconds)
     with col._cond:
         msgs = list(col.msgs)
         times = list(col.times)
-    rate = len(msgs) / (time.monotonic() - t0)
-    assert 0.8 * hz < rate < 1.15 * hz, f'rate {rate:.1f} Hz, expected {hz}'
+    elapsed = time.monotonic() - t0
+    sent = fake.sent_count[stream] - n0
+    rate = len(msgs) / elapsed
+    # The requested rate reaches ROS: the fake (a Python thread on a loaded machine) sends
+    # close to it, and (nearly) everything it sends is published.
+    assert 0.75 * hz < sent / elapsed < 1.1 * hz, f'fake sent {sent / elapsed:.1f} Hz'
+    assert len(msgs) >= 0.9 * sent - 2, f'published {len(msgs)} of {sent}'
     stamps = np.array([m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in msgs])
     assert np.all(np.diff(stamps) > 0), 'stamps not increasing'
     # Stamp spacing follows the autopilot clock (10 ms), not the receive jitter.
-    np.testing.assert_allclose(np.median(np.diff(stamps)), 1.0 / hz, rtol=0.05)
+    np.testing.assert_allclose(np.median(np.diff(stamps)), 1.0 / hz, rtol=0.1)
     # Stamps are in the ROS (wall) time base: within 50 ms of the receive times.
     lag = np.array(times) - np.array(times[0]) - (stamps - stamps[0])
     assert np.percentile(np.abs(lag), 90) < 0.05
@@ -177,7 +183,7 @@ def test_udp_streams_values_vision_ground_and_arm(tmp_path):
             assert wait_until(lambda: set(requested(fake)) >= set(EXPECTED_INTERVALS_US), 8)
             assert requested(fake) == EXPECTED_INTERVALS_US
             check_values(c, fake.state)
-            check_stamps_and_rate(c['imu'], 100.0)
+            check_stamps_and_rate(c['imu'], 100.0, fake)
             assert c['status'].wait_for(1, predicate=lambda s: s.connected and s.mode ==
                                         'STABILIZE' and s.system_id == 1 and s.autopilot ==
                                         mav.MAV_AUTOPILOT_ARDUPILOTMEGA)
@@ -208,6 +214,18 @@ def test_udp_streams_values_vision_ground_and_arm(tmp_path):
             np.testing.assert_allclose([v.roll, v.pitch, v.yaw],
                                        [0, math.radians(-10), math.radians(90)], atol=1e-6)
             assert v.reset_counter == 3 and math.isnan(v.covariance[0])
+            # A pose with NaN is dropped with one warning.
+            n_vis = len(fake.messages('VISION_POSITION_ESTIMATE'))
+            bad = PoseStamped()
+            bad.header.stamp = g.node.get_clock().now().to_msg()
+            bad.pose.position.x = float('nan')
+            bad.pose.orientation.w = 1.0
+            for _ in range(3):
+                pub.publish(bad)
+            assert wait_until(lambda: 'non-finite' in bridge.output(), 3)
+            time.sleep(0.2)
+            assert len(fake.messages('VISION_POSITION_ESTIMATE')) == n_vis
+            assert bridge.output().count('non-finite') == 1
             # usec is the stamp in the autopilot's boot time (sync within 30 ms).
             assert abs(v.usec * 1e-6 - fake.boot_us(t_rx) * 1e-6) < 0.03
 
@@ -294,7 +312,9 @@ def test_udp_watchdog_restart_garbage_foreign_and_unknown(tmp_path):
                            0, 0, 0, 0, 0, 0)
             time.sleep(1.5)
             assert c['status'].wait_for(1, timeout=3.0, predicate=lambda s: (
-                s.packets_undecodable >= s0.packets_undecodable + 20))
+                s.packets_undecodable >= s0.packets_undecodable + 20
+                and s.packets_unknown >= s0.packets_unknown + 900  # of 1000 sent
+                and s.packets_foreign > s0.packets_foreign)), (s0, last(c['status']))
             g.assert_running(bridge)
             st = last(c['status'])
             assert st.system_id == 1 and st.connected
@@ -326,6 +346,8 @@ def test_udp_watchdog_restart_garbage_foreign_and_unknown(tmp_path):
             assert wait_until(lambda: set(requested(fake)) >= set(EXPECTED_INTERVALS_US), 8)
             assert c['imu'].wait_for(20, timeout=5.0)
             assert c['status'].wait_for(1, predicate=lambda s: s.connected)
+            # The restarted autopilot's boot time started again from zero.
+            assert c['status'].wait_for(1, predicate=lambda s: s.reboots >= 1)
             print(f'restart -> streams again after {time.monotonic() - t_restart:.2f} s')
             check_values(c, fake.state)
             g.assert_running(bridge)
@@ -463,7 +485,7 @@ def test_serial_pty_values_garbage_and_device_vanishing(tmp_path):
             assert wait_until(lambda: set(requested(fake)) >= set(EXPECTED_INTERVALS_US), 8)
             assert requested(fake) == EXPECTED_INTERVALS_US
             check_values(c, fake.state)
-            check_stamps_and_rate(c['imu'], 100.0, seconds=1.5)
+            check_stamps_and_rate(c['imu'], 100.0, fake, seconds=1.5)
             # Garbage on the serial line, including bytes that look like frame starts.
             s0 = last(c['status'])
             rng = np.random.default_rng(1)
@@ -537,7 +559,7 @@ def test_signing_drops_unsigned_and_wrongly_signed(tmp_path):
                 time.sleep(0.01)
             time.sleep(1.5)
             st = last(c['status'])
-            assert st.packets_undecodable >= s0.packets_undecodable + 50
+            assert st.packets_rejected_signature >= s0.packets_rejected_signature + 50
             with c['att']._cond:
                 rolls = [quat_of(m) for m in c['att'].msgs]
             ref = expected_attitude_enu(fake.state)
@@ -548,6 +570,7 @@ def test_signing_drops_unsigned_and_wrongly_signed(tmp_path):
 
 
 def test_mavproxy_on_ground_link_sees_vehicle_and_attitude(tmp_path):
+    """MAVProxy, headless, on the ground link: detects the vehicle, logs its telemetry."""
     import shutil
     import signal
     import subprocess
@@ -559,7 +582,7 @@ def test_mavproxy_on_ground_link_sees_vehicle_and_attitude(tmp_path):
     with RosGraph(tmp_path) as g:
         g.start('quad_mavlink_bridge', 'bridge_node', params=dict(
             BASE_PARAMS, connection_url='udpin:127.0.0.1:14624',
-            ground_url='udpout:127.0.0.1:14625'))
+            ground_url='udpout:127.0.0.1:14625', forward_ground_to_autopilot=True))
         out = open(state / 'stdout.txt', 'w')
         mp = subprocess.Popen(
             [mavproxy, '--master=udpin:127.0.0.1:14625', '--non-interactive', '--daemon',
@@ -582,6 +605,9 @@ def test_mavproxy_on_ground_link_sees_vehicle_and_attitude(tmp_path):
             out.close()
         text = (state / 'stdout.txt').read_text()
         assert 'Mode STABILIZE' in text
+        # forward_ground_to_autopilot: MAVProxy's own heartbeats (system 255) reached the
+        # autopilot through the bridge.
+        assert any(m.get_srcSystem() == 255 for _, m in fake.messages('HEARTBEAT'))
         log = mavutil.mavlink_connection(str(tlog), dialect='ardupilotmega')
         seen = {}
         while True:

@@ -176,3 +176,34 @@ def test_lockstep_vision_waits_for_each_frame_and_times_out_once(tmp_path):
     assert gaps[i] > 0.8 * timeout
     assert abs(stamps[i] - (t_skip + delay)) <= 0.006
     assert np.sort(gaps)[-2] < 0.5 * timeout
+
+
+def test_realtime_applies_commands_rejects_bad_ones_and_stops_on_sigterm(tmp_path):
+    import signal
+    with RosGraph(tmp_path) as g:
+        pub = g.publisher('/motors/command', MotorCommand)
+        n = [0]
+
+        def on_imu(msg):
+            n[0] += 1
+            cmd = MotorCommand()
+            cmd.header.stamp = msg.header.stamp
+            cmd.armed = True
+            cmd.pwm_us = [1500] * 4                     # above hover: the vehicle climbs
+            if n[0] in (20, 21, 22):
+                cmd.pwm_us = [1500, 2100, 1500, 1500]   # out of range
+            elif n[0] in (30, 31):
+                cmd.header.stamp.sec -= 2               # stale
+            pub.publish(cmd)
+
+        g.node.create_subscription(Imu, '/imu/data_raw', on_imu, qos_profile_sensor_data)
+        gt = g.collect('/sim/ground_truth', Odometry, qos=QoSProfile(depth=200))
+        proc = g.start('quad_sim', 'sim_node', params={
+            'time_mode': 'realtime', 'rig': 'free', 'camera_enabled': False,
+            'initial_position': [0.0, 0.0, 1.0]})
+        assert gt.wait_for(1, timeout=20.0, predicate=lambda m: m.pose.pose.position.z > 1.5)
+        g.assert_running(proc)
+        assert g.stop(proc, sig=signal.SIGTERM) == 0
+        out = proc.output()
+    assert out.count('outside 1000..2000') == 1, out[-1500:]
+    assert out.count('stale:') == 1, out[-1500:]

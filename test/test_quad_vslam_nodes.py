@@ -2,13 +2,13 @@
 import os
 import time
 
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped, Quaternion
 from harness import RosGraph
 import numpy as np
 import pytest
 from quad_interfaces.msg import VslamStatus
 from rclpy.qos import qos_profile_sensor_data
-from sensor_msgs.msg import CameraInfo, Image, Imu
+from sensor_msgs.msg import CameraInfo, Image, Imu, PointCloud2
 from std_srvs.srv import Trigger
 
 DESK = '/work/shared/data/monoslam_desk'
@@ -30,6 +30,9 @@ def test_desk_playback_and_services(tmp_path):
         infos = g.collect('/camera/camera_info', CameraInfo, qos=qos_profile_sensor_data)
         poses = g.collect('/vslam/pose', PoseStamped)
         status = g.collect('/vslam/status', VslamStatus)
+        pose_cov = g.collect('/vslam/pose_cov', PoseWithCovarianceStamped)
+        debug = g.collect('/vslam/debug_image', Image, qos=qos_profile_sensor_data)
+        cloud = g.collect('/vslam/map', PointCloud2)
         vs = g.start('quad_vslam', 'vslam_node')
         g.start('quad_vslam', 'camera_node', params={
             'source': os.path.join(DESK, 'frames'), 'rate': 30.0, 'loop': False,
@@ -80,9 +83,19 @@ def test_desk_playback_and_services(tmp_path):
     assert all(0.0 < s.latency_ms < 2000.0 for s in st)
     assert all(s.processing_time_ms > 0.0 for s in st)
     assert st[-1].reset_count >= 1                       # the reset service
+    # covariance, debug view and map
+    pc = pose_cov.msgs[-1]
+    cov = np.array(pc.pose.covariance).reshape(6, 6)
+    assert pc.header.frame_id == 'map' and np.all(np.diag(cov) >= 0)
+    assert np.allclose(cov, cov.T)
+    assert len(debug) > 0
+    d = debug.msgs[-1]
+    assert (d.encoding, d.width, d.height) == ('bgr8', 320, 240)
+    assert len(d.data) == 320 * 240 * 3
+    assert len(cloud) > 0 and cloud.msgs[-1].width > 0
+    assert cloud.msgs[-1].header.frame_id == 'map'
     after = [p for p in ps if _stamp(p.header.stamp) > t_align]
     assert after
-    from geometry_msgs.msg import Quaternion
     q_imu = Quaternion(x=0.08217, y=0.02991, z=0.33722, w=0.93727)
     assert _rotation_angle_deg(after[0].pose.orientation, q_imu) < 10.0
 
@@ -129,7 +142,8 @@ def test_bad_frames_are_skipped(tmp_path):
                 time.sleep(0.02)
             img_pub.publish(img)
             time.sleep(0.1)
-        send(_img(clock.now().to_msg()), info=False)          # no camera info yet
+        for _ in range(3):                                    # no camera info yet
+            send(_img(clock.now().to_msg()), info=False)
         send(_img(clock.now().to_msg(), enc='yuv422'))        # unsupported encoding
         send(_img(clock.now().to_msg(), w=160, h=120))        # size differs from info
         assert len(status) == 0
@@ -156,7 +170,7 @@ def test_bad_frames_are_skipped(tmp_path):
         assert vs.output().count('unsupported image encoding') == 1
 
 
-def test_camera_node_rejects_corrupt_calibration(tmp_path):
+def test_camera_node_errors(tmp_path):
     bad = tmp_path / 'bad.yaml'
     bad.write_text('image_width: 320\nimage_height: 240\ncamera_matrix: {rows: 3, cols: 3, '
                    'data: [1, 2]}\n')
@@ -169,3 +183,10 @@ def test_camera_node_rejects_corrupt_calibration(tmp_path):
         assert cam.poll() == 1
         assert 'camera_matrix' in cam.output()
         g.stop(cam, expect_code=1)
+        # a missing device is reported and retried, not a crash
+        dev = g.start('quad_vslam', 'camera_node', params={'source': '/dev/video97',
+                                                           'retry_period': 0.2})
+        time.sleep(3.0)
+        g.assert_running(dev)
+        assert 'cannot be opened; retrying' in dev.output()
+        g.stop(dev)

@@ -27,6 +27,15 @@ float32 seconds_since_heartbeat
 uint32 packets_received
 uint32 packets_lost
 uint32 packets_undecodable
+# Frames dropped because they came from another system id [count].
+uint32 packets_foreign
+# Well-formed frames with message ids this dialect does not know, dropped [count].
+uint32 packets_unknown
+# Unsigned or wrongly signed frames dropped while signing is enabled [count].
+uint32 packets_rejected_signature
+
+# Autopilot reboots detected from its boot time going backwards [count].
+uint32 reboots
 
 # MAVLink 2 message signing active on the link.
 bool signing_enabled

@@ -380,8 +380,11 @@ class BridgeNode(Node):
         u32 = 0xFFFFFFFF
         msg.packets_received = st.received & u32
         msg.packets_lost = st.lost & u32
-        # Signature rejections count as undecodable: the frame cannot be trusted.
-        msg.packets_undecodable = (st.undecodable + st.rejected_signature) & u32
+        msg.packets_undecodable = st.undecodable & u32
+        msg.packets_foreign = st.foreign & u32
+        msg.packets_unknown = st.unknown & u32
+        msg.packets_rejected_signature = st.rejected_signature & u32
+        msg.reboots = st.reboots & u32
         msg.signing_enabled = st.signing_enabled
         with self._status_lock:
             try:
@@ -431,7 +434,7 @@ class BridgeNode(Node):
             self._warn_once('pose_bad', f'dropping /vslam/pose: {e}')
             return
         t = _to_sec(stamp)
-        boot = self.link.sync.to_boot(t)
+        boot = self.link.to_boot(t)
         usec = int(max(0.0, (boot if boot is not None else t)) * 1e6)
         if self.p['vision_message'] == 'vision_position_estimate':
             ok = self.link.send('vision_position_estimate', usec, *pos, *rpy,
@@ -481,7 +484,7 @@ class BridgeNode(Node):
             except ValueError:
                 self._warn_once('att_bad', 'dropping ~/attitude_target with a bad quaternion')
                 return
-            boot = self.link.sync.to_boot(self._now()) or 0.0
+            boot = self.link.to_boot(self._now()) or 0.0
             ignore_rates = 0b00000111
             self.link.send('set_attitude_target', int(boot * 1e3) & 0xFFFFFFFF,
                            self.link.system_id or 0, self.p['target_component'],
@@ -491,7 +494,7 @@ class BridgeNode(Node):
     def _send_origin(self):
         if self._origin_confirmed or not self.link.state().connected:
             return
-        boot = self.link.sync.to_boot(self._now()) or 0.0
+        boot = self.link.to_boot(self._now()) or 0.0
         self.link.send('set_gps_global_origin', self.link.system_id or 0,
                        int(round(self.p['gps_origin_lat'] * 1e7)),
                        int(round(self.p['gps_origin_lon'] * 1e7)),

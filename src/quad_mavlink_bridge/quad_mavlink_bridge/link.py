@@ -144,6 +144,7 @@ class MavLink:
         self.ros_clock = ros_clock  # () -> ROS time [s]
         self.log = logger or (lambda level, text: None)
         self.sync = TimeSync()
+        self._sync_lock = threading.Lock()
         self._state = LinkState(signing_enabled=config.signing_key is not None)
         self._state_lock = threading.Lock()
         self._send_lock = threading.Lock()
@@ -445,14 +446,22 @@ class MavLink:
             boot = msg.time_usec * 1e-6
         if boot is None:
             return rx
-        if self.sync.update(boot, rx):
+        with self._sync_lock:
+            rebooted = self.sync.update(boot, rx)
+            stamp = self.sync.to_ros(boot, rx)
+        if rebooted:
             with self._state_lock:
                 self._state.reboots += 1
             self.log('warn', 'autopilot reboot detected (boot time went back); '
                      're-requesting streams')
             self.request_streams()
             self.on_event('reboot', boot)
-        return self.sync.to_ros(boot, rx)
+        return stamp
+
+    def to_boot(self, ros_time):
+        """ROS time [s] -> autopilot boot time [s] (any thread); None before any sample."""
+        with self._sync_lock:
+            return self.sync.to_boot(ros_time)
 
     def _heartbeat(self, hb):
         now = time.monotonic()

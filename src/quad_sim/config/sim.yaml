@@ -63,7 +63,8 @@
     camera_rate_hz: 60.0
     camera_exposure_s: 0.008
     camera_noise_std: 2.0
-    camera_blur_max_samples: 6
+    camera_blur_max_samples: 5    # sub-frames averaged for motion blur (1 = off)
+    camera_blur_px_per_sample: 1.0  # image motion per extra sub-frame [px]
     camera_mount_rpy_deg: [0.0, 0.0, 0.0]
     camera_mount_xyz: [0.0, 0.0, 0.0]
     room_bounds: [-4.0, 4.0, -3.0, 3.0, 0.0, 3.0]

@@ -41,8 +41,8 @@ class CameraParams:
     rate_hz: float = 60.0                # frame rate [Hz]
     exposure_s: float = 0.008            # exposure time [s] (motion blur window)
     noise_std: float = 2.0               # pixel noise std [grey levels]
-    blur_max_samples: int = 6            # max sub-frames for motion blur [count]
-    blur_px_per_sample: float = 0.75     # image motion per extra sub-frame [px]
+    blur_max_samples: int = 5            # max sub-frames for motion blur [count]
+    blur_px_per_sample: float = 1.0      # image motion per extra sub-frame [px]
     mount_rpy_deg: tuple = (0.0, 0.0, 0.0)  # extra mount rotation about body x y z [deg]
     mount_xyz: tuple = (0.0, 0.0, 0.0)   # camera centre in body axes [m]
     near: float = 0.02                   # near clipping distance [m]
@@ -264,9 +264,20 @@ class Camera:
             y1 = min(h, int(math.ceil(uv[:, 1].max())) + 1)
             if x1 <= x0 or y1 <= y0:
                 continue
-            # mip level: the finest texels still >= 1 px where the surface is nearest
-            zmin = float(poly[:, 2].min())
-            px_per_texel = k[0, 0] * s / zmin
+            # mip level: the coarsest whose texels are still <= 1 px where the visible part of
+            # the surface is nearest. Depth along a pixel ray is z = (n.O)/(n.d), extreme at the
+            # corners of the visible region; the ROI corners and the in-image polygon vertices
+            # bound it conservatively (any doubtful point counts as near).
+            n_c = r_cw @ np.cross(surf.e1, surf.e2)
+            n_o = float(n_c @ (r_cw @ (surf.origin - c)))
+            inside = (uv[:, 0] >= x0) & (uv[:, 0] <= x1) & (uv[:, 1] >= y0) & (uv[:, 1] <= y1)
+            zmin = float(poly[inside, 2].min()) if inside.any() else math.inf
+            for u_, v_ in ((x0, y0), (x1, y0), (x0, y1), (x1, y1)):
+                den = (n_c[0] * (u_ - k[0, 2]) / k[0, 0] + n_c[1] * (v_ - k[1, 2]) / k[1, 1]
+                       + n_c[2])
+                z_ = n_o / den if den != 0.0 else -1.0
+                zmin = min(zmin, z_ if z_ > 0.0 else near)
+            px_per_texel = k[0, 0] * s / max(zmin, near)
             level = 0
             while level + 1 < len(surf.levels) and px_per_texel * 2 ** (level + 1) <= 1.0:
                 level += 1

@@ -18,6 +18,7 @@ with code 0 (after exit_linger_s), 'hold' stops publishing and keeps the node al
 from dataclasses import replace
 import math
 import os
+import signal
 import sys
 import threading
 import time
@@ -34,11 +35,13 @@ from quad_sim.sensors import ImuNoise
 from quad_sim.simulator import SimConfig, Simulator
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 import rclpy
+from rclpy.exceptions import InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data, QoSProfile
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, FluidPressure, Image, Imu, MagneticField
+import yaml
 
 
 def _share_config(name):
@@ -87,6 +90,7 @@ class SimNode(Node):
                            rate_hz=g('camera_rate_hz'), exposure_s=g('camera_exposure_s'),
                            noise_std=g('camera_noise_std'),
                            blur_max_samples=g('camera_blur_max_samples'),
+                           blur_px_per_sample=g('camera_blur_px_per_sample'),
                            mount_rpy_deg=tuple(g('camera_mount_rpy_deg')),
                            mount_xyz=tuple(g('camera_mount_xyz')))
         scen_file = _resolve(g('scenario_file'))
@@ -218,7 +222,9 @@ class SimNode(Node):
         dp('camera_rate_hz', 60.0, 'frame rate [Hz]', 0.1, 1000.0)
         dp('camera_exposure_s', 0.008, 'exposure (motion blur window) [s]', 0.0, 0.1)
         dp('camera_noise_std', 2.0, 'pixel noise std [grey levels]', 0.0, 50.0)
-        dp('camera_blur_max_samples', 6, 'max sub-frame renders for motion blur', 1, 32)
+        dp('camera_blur_max_samples', 5, 'max sub-frames for motion blur (1 = off)', 1, 32)
+        dp('camera_blur_px_per_sample', 1.0, 'image motion per extra blur sub-frame [px]',
+           0.1, 100.0)
         dp('camera_mount_rpy_deg', [0.0, 0.0, 0.0],
            'extra camera rotation about body x y z on top of forward-looking [deg]')
         dp('camera_mount_xyz', [0.0, 0.0, 0.0], 'camera centre in base_link [m]')
@@ -257,7 +263,9 @@ class SimNode(Node):
                 reason = f'stamp {stamp * 1e-9:.3f} s is in the future (sim {now * 1e-9:.3f} s)'
         if reason is not None:
             self.stats['rejected'] += 1
-            self._warn_once('cmd:' + reason.split(':')[0].split(' ')[0],
+            kind = next((k for k in ('outside', 'NaN', 'entries', 'stale', 'future')
+                         if k in reason), 'other')
+            self._warn_once('cmd:' + kind,
                             f'/motors/command rejected ({reason}); keeping the previous safe '
                             'command (motors off if none)')
         with self._cond:
@@ -280,11 +288,14 @@ class SimNode(Node):
 
     # -- simulation thread --------------------------------------------------------------------
     def _run_guarded(self):
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
         try:
             self._run()
-        except Exception as e:  # report, then let main() exit non-zero
+        except Exception as e:
+            if self._stop.is_set() or not self.context.ok():
+                return      # shutting down: publishers may already be gone
             self.get_logger().error(f'simulation thread failed: {e!r}')
-            self.failed = True
+            self.failed = True      # main() exits non-zero
         finally:
             self.finished = True
 
@@ -440,7 +451,15 @@ def main(args=None):
     node = None
     code = 0
     try:
-        node = SimNode()
+        # Signals must reach the main thread (rclpy's handler), not the simulation thread or
+        # OpenCV's worker pool: block them while those threads are created (they inherit the
+        # mask), then unblock here.
+        sigs = {signal.SIGINT, signal.SIGTERM}
+        old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, sigs)
+        try:
+            node = SimNode()
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         while rclpy.ok() and not (node.finished and node.on_duration == 'exit'):
@@ -448,9 +467,16 @@ def main(args=None):
         code = 1 if getattr(node, 'failed', False) else 0
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except ValueError as e:
-        print(f'sim_node: {e}', file=sys.stderr)
+    except (ValueError, KeyError, TypeError, OSError, yaml.YAMLError,
+            InvalidParameterValueException) as e:
+        if not rclpy.ok():
+            return 0    # a shutdown signal arrived while the node was being built
+        print(f'sim_node: configuration error: {e!s}', file=sys.stderr)
         code = 2
+    except Exception:
+        if rclpy.ok():
+            raise
+        # a shutdown signal arrived while the node was being built: a clean exit
     finally:
         if node is not None:
             node.shutdown()

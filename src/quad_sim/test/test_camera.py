@@ -12,24 +12,39 @@ PX_PER_M = 128.0
 BG = 60
 
 
-def dotted_texture(surf, rows, cols):
-    """Uniform texture with small Gaussian dots on a 0.5 m grid; records their world points."""
-    img = np.full((rows, cols), BG, np.float32)
-    yy, xx = np.mgrid[0:rows, 0:cols]
-    pts = []
-    step = int(0.5 * PX_PER_M)
-    for i in range(step // 2, cols, step):
-        for j in range(step // 2, rows, step):
-            img += 180.0 * np.exp(-((xx - i) ** 2 + (yy - j) ** 2) / (2 * 2.0 ** 2))
-            s = 1.0 / PX_PER_M
-            pts.append(surf.origin + (i + 0.5) * s * surf.e1 + (j + 0.5) * s * surf.e2)
-    surf.dots = np.array(pts)
-    return np.clip(img, 0, 255).astype(np.uint8)
+def dotted_texture(px_per_m):
+    """Uniform texture with small Gaussian dots (sigma 1.6 cm) on a 0.5 m grid.
+
+    Records the dots' world points on the surface (surf.dots).
+    """
+    sig = 0.0156 * px_per_m
+    r = int(4 * sig)
+    yy, xx = np.mgrid[-r:r + 1, -r:r + 1]
+    blob = 180.0 * np.exp(-(xx ** 2 + yy ** 2) / (2 * sig ** 2))
+
+    def fn(surf, rows, cols):
+        img = np.full((rows, cols), BG, np.float32)
+        pts = []
+        step = int(0.5 * px_per_m)
+        s_u, s_v = surf.size[0] / cols, surf.size[1] / rows
+        for i in range(step // 2, cols, step):
+            for j in range(step // 2, rows, step):
+                img[j - r:j + r + 1, i - r:i + r + 1] += blob
+                pts.append(surf.origin + (i + 0.5) * s_u * surf.e1 + (j + 0.5) * s_v * surf.e2)
+        surf.dots = np.array(pts)
+        return np.clip(img, 0, 255).astype(np.uint8)
+    return fn
 
 
 @pytest.fixture(scope='module')
 def room():
-    return Room(px_per_m=PX_PER_M, texture_fn=dotted_texture)
+    return Room(px_per_m=PX_PER_M, texture_fn=dotted_texture(PX_PER_M))
+
+
+@pytest.fixture(scope='module')
+def fine_room():
+    """Texels much finer than pixels: the renderer has to pick coarser pyramid levels."""
+    return Room(px_per_m=512.0, texture_fn=dotted_texture(512.0))
 
 
 def centroid(img, u, v, r=5):
@@ -43,7 +58,10 @@ def centroid(img, u, v, r=5):
 @pytest.mark.parametrize('dist', [(0, 0, 0, 0, 0), (-0.25, 0.08, 0.001, -0.0005, 0.0)])
 @pytest.mark.parametrize('pose', [((0, 0, 1.2), (0, 0, 0)), ((0.5, -0.3, 1.0), (8, -12, 30)),
                                   ((-1.0, 1.0, 1.5), (-15, 10, 200))])
-def test_points_project_where_camera_info_says(room, dist, pose):
+@pytest.mark.parametrize('fine', [False, True])
+def test_points_project_where_camera_info_says(room, fine_room, dist, pose, fine):
+    if fine:
+        room = fine_room
     params = CameraParams(noise_std=0.0, dist=dist, cx=322.3, cy=236.9, fx=505.0, fy=498.0)
     cam = Camera(params, room)
     info = cam.camera_info()
@@ -65,6 +83,7 @@ def test_points_project_where_camera_info_says(room, dist, pose):
             continue
         errs.append(math.hypot(cu - u, cv_ - v))
     assert len(errs) >= 15
+    print(f'dots {len(errs)} max {max(errs):.3f} px mean {np.mean(errs):.3f} px')
     assert max(errs) < 0.5, (max(errs), np.mean(errs))
 
 

@@ -9,6 +9,7 @@
     pixel_var: 0.25           # measurement noise R [px^2] (thesis)
     sigma_a: 1.0              # linear acceleration noise [unit/s^2]
     sigma_alpha: 12.0         # angular acceleration noise [rad/s^2]
+    noise_dt_ref: 0.0333333   # sigmas hold at this frame interval [s]; 0 = thesis form
     init_v_std: 0.05          # initial velocity std [unit/s]
     init_w_std: 0.05          # initial angular-rate std [rad/s]
     patch_half: 10            # 21x21 patches (thesis)

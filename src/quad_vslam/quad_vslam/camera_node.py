@@ -75,6 +75,10 @@ class CameraNode(Node):
         self.ended = False
         self.device_lost_since = None
         self.next_retry = 0.0
+        if not self.source.is_open:
+            self.get_logger().error(f'{self.source.describe()} cannot be opened; retrying '
+                                    f'every {self.retry_period:.1f} s')
+            self.device_lost_since = self.get_clock().now()
         self.timer = self.create_timer(1.0 / rate, self._tick)
         self.get_logger().info(f'camera_node: {self.source.describe()} at {rate:.1f} Hz, '
                                f'frame_id {self.frame_id}')

@@ -1,5 +1,6 @@
 """Frame sources for camera_node: V4L2 device, video file, image folder (no ROS here)."""
 import os
+import re
 
 import cv2
 import numpy as np
@@ -60,6 +61,8 @@ class FolderSource:
     def rewind(self):
         self.index = 0
 
+    is_open = True
+
     def release(self):
         pass
 
@@ -75,8 +78,9 @@ class CaptureSource:
         self.is_device = is_device
         self.req = (width, height, fps)
         self.cap = None
-        if not self.reopen():
-            raise SourceError(f'cannot open {"device" if is_device else "video file"} {spec}')
+        # a device that is not there (yet) is retried by the caller; a file must open
+        if not self.reopen() and not is_device:
+            raise SourceError(f'cannot open video file {spec}')
 
     def describe(self):
         return f'{"device" if self.is_device else "video file"} {self.spec}'
@@ -87,8 +91,11 @@ class CaptureSource:
 
     def reopen(self):
         self.release()
-        target = int(self.spec) if self.spec.isdigit() else self.spec
-        cap = cv2.VideoCapture(target, cv2.CAP_V4L2) if self.is_device else \
+        target = self.spec
+        m = re.fullmatch(r'/dev/video(\d+)', self.spec)
+        if self.spec.isdigit() or m:
+            target = int(m.group(1) if m else self.spec)
+        cap = cv2.VideoCapture(target, cv2.CAP_V4L2) if isinstance(target, int) else \
             cv2.VideoCapture(target)
         if not cap.isOpened():
             cap.release()
@@ -100,6 +107,10 @@ class CaptureSource:
             cap.set(cv2.CAP_PROP_FPS, fps)
         self.cap = cap
         return True
+
+    @property
+    def is_open(self):
+        return self.cap is not None
 
     def read(self):
         if self.cap is None:

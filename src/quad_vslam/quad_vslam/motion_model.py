@@ -56,17 +56,24 @@ def jacobians(xc, dt):
     return F, G
 
 
-def process_noise(G, dt, sigma_a, sigma_alpha):
-    """Q = G P_n Gᵀ (eq. 4.12), σ_a [units/s²], σ_α [rad/s²]."""
-    pn = np.concatenate([np.full(3, (sigma_a * dt) ** 2), np.full(3, (sigma_alpha * dt) ** 2)])
+def process_noise(G, dt, sigma_a, sigma_alpha, dt_ref=0.0):
+    """Q = G P_n Gᵀ (eq. 4.12), σ_a [units/s²], σ_α [rad/s²].
+
+    dt_ref = 0: the thesis's P_n = diag(σ_a²Δt², σ_α²Δt²) (one acceleration impulse per
+    frame, so the noise per second shrinks as the frame rate rises). dt_ref > 0: the same
+    value at Δt = dt_ref, scaled like continuous white acceleration noise
+    (P_n ∝ Δt · dt_ref), so that the filter behaves alike at any frame rate.
+    """
+    k = dt * dt_ref if dt_ref > 0.0 else dt * dt
+    pn = np.concatenate([np.full(3, sigma_a ** 2 * k), np.full(3, sigma_alpha ** 2 * k)])
     return (G * pn) @ G.T
 
 
-def predict(x, P, dt, sigma_a, sigma_alpha):
+def predict(x, P, dt, sigma_a, sigma_alpha, dt_ref=0.0):
     """Predict state x (13 + k) and covariance P in place, exploiting the block structure."""
     xc = x[:CAM_DIM]
     F, G = jacobians(xc, dt)
-    Q = process_noise(G, dt, sigma_a, sigma_alpha)
+    Q = process_noise(G, dt, sigma_a, sigma_alpha, dt_ref)
     x[:CAM_DIM] = predict_state(xc, dt)
     Pcc = P[:CAM_DIM, :CAM_DIM]
     Pcf = P[:CAM_DIM, CAM_DIM:]

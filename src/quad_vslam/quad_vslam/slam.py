@@ -42,6 +42,7 @@ class VslamConfig:
     pixel_var: float = 0.25         # measurement noise R [px²]
     sigma_a: float = 1.0            # linear acceleration noise [unit/s²]
     sigma_alpha: float = 12.0       # angular acceleration noise [rad/s²]
+    noise_dt_ref: float = 1.0 / 30.0  # σ's hold at this Δt; 0 = thesis per-frame form [s]
     init_v_std: float = 0.05        # initial velocity std [unit/s]
     init_w_std: float = 0.05        # initial angular rate std [rad/s]
     init_pose_var: float = 1e-12    # initial variance of r and q ("tiny") [unit², -]
@@ -203,7 +204,8 @@ class Vslam:
         c = self.cfg
         res = FrameResult(t, self.status, None, None, None)
         if self.t_prev is not None:
-            mm.predict(self.x, self.P, t - self.t_prev, c.sigma_a, c.sigma_alpha)
+            mm.predict(self.x, self.P, t - self.t_prev, c.sigma_a, c.sigma_alpha,
+                       c.noise_dt_ref)
         self.t_prev = t
 
         # -- predict measurements and search ------------------------------------------------

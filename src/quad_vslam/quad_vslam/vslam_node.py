@@ -33,6 +33,9 @@ _FILTER_PARAMS = {
     'pixel_var': (0.25, 'measurement noise R [px^2]', (1e-4, 100.0)),
     'sigma_a': (1.0, 'linear acceleration noise [unit/s^2]', (1e-6, 1000.0)),
     'sigma_alpha': (12.0, 'angular acceleration noise [rad/s^2]', (1e-6, 1000.0)),
+    'noise_dt_ref': (1.0 / 30.0, 'the noise sigmas hold at this frame interval, scaled as '
+                     'continuous noise at other rates; 0 = the thesis per-frame form [s]',
+                     (0.0, 10.0)),
     'init_v_std': (0.05, 'initial velocity std [unit/s]', (0.0, 100.0)),
     'init_w_std': (0.05, 'initial angular-rate std [rad/s]', (0.0, 100.0)),
     'patch_half': (10, 'patch half size (10 -> 21x21) [px]', (3, 40)),

@@ -184,3 +184,37 @@ def test_real_frames_monoslam_desk():
     assert np.count_nonzero(states == slam.LOST) <= 2
     assert np.median(matched) >= 8
     assert np.sum(matched) / max(1, np.sum(pred)) > 0.8
+
+
+def test_quad_sim_gimbal_accuracy():
+    """quad_sim's room camera (blur, noise, distortion), gimbal ±20°: attitude vs truth."""
+    qs_cam = pytest.importorskip('quad_sim.camera')
+    params = qs_cam.CameraParams(rate_hz=30.0, dist=(-0.12, 0.03, 0.0, 0.0, 0.0))
+    cam = qs_cam.Camera(params, qs_cam.Room(seed=4), seed=4)
+    info = cam.camera_info()
+    model = CameraModel.from_camera_info(info['width'], info['height'], info['k'], info['d'])
+    v = slam.Vslam(model)
+
+    def q_body(t):
+        return quat.from_euler_rpy(np.radians(18) * np.sin(2 * np.pi * 0.25 * t),
+                                   np.radians(15) * np.sin(2 * np.pi * 0.2 * t + 0.7),
+                                   np.radians(40) * np.sin(2 * np.pi * 0.1 * t))
+    errs, nees = [], []
+    rate = 30.0
+    for k in range(int(5.0 * rate)):
+        t = k / rate
+        poses = [cam.camera_pose((0.0, 0.0, 1.2), np.roll(q_body(t + s), -1))
+                 for s in (-0.004, 0.0, 0.004)]
+        img = cam.render(poses)
+        q_true = q_body(t)
+        if k == 0:
+            v.align(q_true)
+        res = v.feed_frame(t, img)
+        assert res.state != slam.LOST
+        e = np.degrees(quat.to_euler_rpy(res.q_map_body) - quat.to_euler_rpy(q_true))
+        errs.append((e + 180.0) % 360.0 - 180.0)
+        ev = quat.to_rotvec(quat.mul(q_true, quat.conj(res.q_map_body)))
+        nees.append(float(ev @ np.linalg.solve(res.cov6[3:, 3:] + 1e-15 * np.eye(3), ev)))
+    rms = np.sqrt(np.mean(np.asarray(errs) ** 2, axis=0))
+    assert np.all(rms <= [0.3, 0.3, 0.5]), rms
+    assert np.mean(nees) < 8.0

@@ -1,0 +1,102 @@
+#!/usr/bin/env python3
+"""Closed-loop study on quad_sim's gimbal rig: Table 3.3 vs Table 3.4 gains against motor lag.
+
+quad_sim's core (nonlinear rigid body, Table 3.1 motor map, first-order motor lag tau, default
+IMU noise and biases) is flown in lockstep at 200 Hz by quad_attitude's DCM + two-loop PID.
+For each motor time constant and gain table: a +10 deg roll stick step (1750 us) at 3 s from
+hover; reported are the real overshoot and 2 % settling of the step, the oscillation left in
+the last 2 s, hard-stop hits of the +-20 deg gimbal, and the level-hold RMS before the step.
+The linear model's prediction (pid_design, A = l/I) is printed alongside.
+
+Run:  python bench/bench_attitude_closed_loop.py
+Writes out/bench/bench_attitude_closed_loop.json.
+"""
+import json
+import math
+import pathlib
+import time
+
+import numpy as np
+from quad_attitude import controller as ctl
+from quad_attitude import dcm
+from quad_attitude import pid_design
+from quad_sim.params import MotorParams, VehicleParams
+from quad_sim.pilot import Scenario
+from quad_sim.simulator import SimConfig, Simulator
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+TAUS = (0.0, 0.02, 0.05, 0.065, 0.08, 0.1)
+STEP_T, STEP_DEG, T_END = 8.0, 10.0, 14.0
+
+
+def fly(gains, tau, seed=0):
+    segs = [{'ch': 3, 'type': 'ramp', 't0': 0.5, 't1': 1.5, 'from': 1000, 'to': 1395},
+            {'ch': 1, 'type': 'step', 't0': STEP_T, 'value': 1750}]
+    sim = Simulator(VehicleParams(), MotorParams(tau=tau),
+                    SimConfig(rig='gimbal', camera_enabled=False, seed=seed),
+                    scenario=Scenario({'rc': {'segments': segs}}))
+    p = ctl.ControllerParams(gains=gains)
+    est, cst, mag, t_prev = None, ctl.ControllerState(), None, None
+    log = []
+    while sim.t < T_END:
+        if sim.due('mag'):
+            mag = sim.mag_sample().tolist()
+        if sim.due('imu'):
+            gyro, accel = sim.imu_sample()
+            t = sim.t
+            if est is None:
+                est = dcm.initial_state(accel, mag)
+            else:
+                est = dcm.update(est, gyro.tolist(), accel.tolist(), mag, t - t_prev)
+            dt = 0.0 if t_prev is None else t - t_prev
+            t_prev = t
+            ch = sim.rc_sample()
+            ref = ctl.rc_reference(ch, cst.yaw_ref, dt, p)
+            cst, out = ctl.step(cst, dcm.euler_zyx(est.r), est.omega, ref, ch[2], dt, p)
+            sim.set_command(out.pwm_us, out.armed)
+            log.append((t, *sim.quad.euler()))
+        sim.step()
+    return np.array(log), sim.quad.stop_hits
+
+
+def metrics(log, hits):
+    t = log[:, 0]
+    roll, pitch = np.degrees(log[:, 1]), np.degrees(log[:, 2])
+    hold = (t > 4.0) & (t < STEP_T)
+    after = t >= STEP_T
+    y = roll[after] / STEP_DEG
+    outside = np.nonzero(np.abs(y - 1.0) > 0.02)[0]
+    settle = (t[after][min(outside[-1] + 1, len(y) - 1)] - STEP_T) if len(outside) else 0.0
+    if len(outside) and outside[-1] == len(y) - 1:
+        settle = math.inf
+    return {'overshoot_pct': float(max(0.0, (y.max() - 1.0) * 100.0)),
+            'settling_s': float(settle),
+            'osc_std_last2s_deg': float(roll[t > T_END - 2.0].std()),
+            'stop_hits': int(hits),
+            'hold_rms_deg': float(np.sqrt(np.mean(roll[hold] ** 2 + pitch[hold] ** 2) / 2.0))}
+
+
+def main():
+    t0 = time.time()
+    rows = []
+    print(f'roll step {STEP_DEG:g} deg on the gimbal, DCM feedback, lockstep 200 Hz')
+    print(f'{"gains":6} {"tau s":>6} {"overshoot %":>11} {"settle s":>9} {"osc std":>8} '
+          f'{"stop hits":>9} {"hold rms":>8}   linear model (tau 0): overshoot %, settle s')
+    for table, gains in (('3.3', ctl.TABLE_33), ('3.4', ctl.TABLE_34)):
+        kp, ki, kd = pid_design.TABLES[table]['roll']
+        os_lin, ts_lin, *_ = pid_design.step_metrics(kp, ki, kd, pid_design.plant_gain('roll'))
+        for tau in TAUS:
+            m = metrics(*fly(gains, tau))
+            rows.append({'gains': table, 'motor_tau_s': tau, **m,
+                         'linear_overshoot_pct': os_lin, 'linear_settling_s': ts_lin})
+            print(f'{table:6} {tau:6.3f} {m["overshoot_pct"]:11.1f} {m["settling_s"]:9.2f} '
+                  f'{m["osc_std_last2s_deg"]:8.3f} {m["stop_hits"]:9d} '
+                  f'{m["hold_rms_deg"]:8.3f}   {os_lin:.1f}, {ts_lin:.2f}')
+    path = ROOT / 'out' / 'bench' / 'bench_attitude_closed_loop.json'
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps({'step_deg': STEP_DEG, 'rows': rows}, indent=2))
+    print(f'wrote {path} ({time.time() - t0:.0f} s)')
+
+
+if __name__ == '__main__':
+    main()

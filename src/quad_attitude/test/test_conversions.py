@@ -1,0 +1,52 @@
+"""Message <-> core conversions (quaternion order x, y, z, w; frames unchanged)."""
+import math
+
+import numpy as np
+import pytest
+from quad_attitude import conversions as cv
+from quad_attitude import dcm
+from sensor_msgs.msg import Imu
+
+
+def test_quaternion_order_and_euler():
+    r = dcm.matrix_from_euler(0.1, -0.2, 2.0)
+    q = cv.to_quaternion(dcm.quat_from_matrix(r))
+    assert q.w > 0
+    np.testing.assert_allclose(cv.quat_to_euler(cv.quat_tuple(q)), (0.1, -0.2, 2.0), atol=1e-12)
+    # 90 deg yaw: z and w carry it (x, y, z, w order)
+    q = cv.to_quaternion(dcm.quat_from_matrix(dcm.matrix_from_euler(0, 0, math.pi / 2)))
+    assert (q.x, q.y) == pytest.approx((0, 0)) and q.z == pytest.approx(q.w)
+    # non-unit quaternions are normalised, garbage rejected
+    np.testing.assert_allclose(cv.quat_to_euler((0, 0, 2 * math.sin(0.25), 2 * math.cos(0.25))),
+                               (0, 0, 0.5), atol=1e-12)
+    for bad in [(0, 0, 0, 0), (math.nan, 0, 0, 1)]:
+        with pytest.raises(ValueError):
+            cv.quat_to_euler(bad)
+
+
+def test_imu_estimate_message():
+    src = Imu()
+    src.header.stamp.sec, src.header.stamp.nanosec = 12, 500000000
+    src.header.frame_id = 'base_link'
+    src.linear_acceleration.z = 9.8
+    src.angular_velocity_covariance[0] = 1e-6
+    st = dcm.initial_state((0.0, 1.0, 9.7), None)._replace(omega=(0.1, 0.2, 0.3))
+    out = cv.imu_estimate_msg(src, st, [1e-4, 0, 0, 0, 1e-4, 0, 0, 0, 1e-3])
+    assert cv.stamp_to_sec(out.header.stamp) == 12.5 and out.header.frame_id == 'base_link'
+    assert (out.angular_velocity.x, out.angular_velocity.z) == (0.1, 0.3)
+    assert out.linear_acceleration.z == 9.8 and out.angular_velocity_covariance[0] == 1e-6
+    assert out.orientation_covariance[8] == 1e-3
+    roll, pitch, _ = cv.quat_to_euler(cv.quat_tuple(out.orientation))
+    assert roll == pytest.approx(math.atan2(1.0, 9.7)) and pitch == pytest.approx(0.0)
+
+
+def test_motor_and_status_messages():
+    src = Imu()
+    src.header.stamp.sec, src.header.stamp.nanosec = 3, 5000000
+    m = cv.motor_command_msg(src.header, (1000, 1200, 1300, 1400), True)
+    assert list(m.pwm_us) == [1000, 1200, 1300, 1400] and m.armed
+    assert (m.header.stamp.sec, m.header.stamp.nanosec) == (3, 5000000)
+    s = cv.controller_status_msg(src.header.stamp, 1, 0, True, False, True, (0.1, 0.2, 0.3),
+                                 (math.nan, 0.0, -0.1))
+    assert s.source_requested == 1 and s.source_active == 0 and s.vision_stale
+    assert s.reference.z == 0.3 and s.error.x == 0.0 and s.error.z == -0.1
