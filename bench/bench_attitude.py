@@ -19,9 +19,9 @@ ahrs Mahony's reference field lies along +y (ENU); ahrs Madgwick's along +x with
 imufusion is run with CONVENTION_ENU (gyro in deg/s, accel in g). The conversions are checked
 at start-up on a static log facing north (yaw must come out +90 deg).
 
-"Tuned" gains are chosen by a grid search on a separate rig log (other seed) and evaluated on
-the test logs; the same search is done for every filter, ours included. Errors are ZYX Euler
-differences against ground truth, RMS over the log after the first 5 s; "total" is
+"Tuned" gains are chosen by a grid search on separate rig and rigc logs (other seeds) and
+evaluated on the test logs; the same search is done for every filter, ours included. Errors
+are ZYX Euler differences against ground truth, RMS over the log after the first 5 s; "total" is
 sqrt(roll^2 + pitch^2 + yaw^2) of the RMS values. Throughput is samples per second of the
 per-sample update loop (inputs prepared beforehand, not timed).
 
@@ -226,9 +226,9 @@ FILTERS = {
 GRIDS = {
     'dcm (ours)': [dict(kp_rp=kp, ki_rp=ki, kp_yaw=ky, ki_yaw=kiy)
                    for kp in (0.5, 1.0, 2.0) for ki in (0.05, 0.2, 0.5)
-                   for ky in (0.1, 0.3, 1.0) for kiy in (0.005, 0.02, 0.1)],
-    'ahrs.Mahony': [dict(k_P=kp, k_I=ki) for kp in (0.1, 0.3, 0.6, 1.0, 2.0)
-                    for ki in (0.001, 0.02, 0.05, 0.1, 0.3)],
+                   for ky in (0.3, 1.0) for kiy in (0.02, 0.2)],
+    'ahrs.Mahony': [dict(k_P=kp, k_I=ki) for kp in (0.1, 0.3, 1.0, 2.0)
+                    for ki in (0.001, 0.05, 0.1, 0.3)],
     'ahrs.Madgwick': [dict(gain=gn)
                       for gn in (0.002, 0.005, 0.01, 0.02, 0.033, 0.05, 0.1, 0.3)],
     'imufusion': [dict(gain=gn, acceleration_rejection=ar, magnetic_rejection=ar)
@@ -294,7 +294,9 @@ def main():
     yaws = frame_check()
     print('frame check (static, facing north, truth yaw 90 deg): '
           + ', '.join(f'{k} {v:.2f}' for k, v in yaws.items()))
-    tune = [rig_log(args.duration, seed=11), rig_log(args.duration, seed=12)]
+    td = min(args.duration, 30.0)
+    tune = [rig_log(td, seed=s) for s in (11, 12)] + \
+        [rig_log(td, seed=s, accel_bias=CAL_ACCEL_BIAS) for s in (11, 12)]
     seeds = list(range(args.seeds))
     logs = {'rig': [rig_log(args.duration, seed=s) for s in seeds],
             'rigc': [rig_log(args.duration, seed=s, accel_bias=CAL_ACCEL_BIAS) for s in seeds],
@@ -327,7 +329,7 @@ def main():
         print(f'{lg:5} {name:14} {variant:8} {r["roll_deg"]:7.3f} {r["pitch_deg"]:7.3f} '
               f'{r["yaw_deg"]:7.3f} {r["total_deg"]:7.3f} {ratio:8.2f} '
               f'{r["max_tilt_err_deg"]:8.2f} {r["samples_per_s"]:10.0f} {speed:7.2f}')
-    print('\ntuned gains (grid search on two separate rig logs, seeds 11 and 12):')
+    print('\ntuned gains (grid search on separate rig and rigc logs, seeds 11 and 12):')
     for name, p in tuned.items():
         print(f'  {name}: {p}')
     dcm_def = results[('rig', 'dcm (ours)', 'default')]

@@ -214,11 +214,13 @@ def latency_run(frames, model, max_features, seconds=15.0, rate=30.0):
             cv2.imwrite(os.path.join(folder, f'{k:04d}.png'), img)
         calib = os.path.join(tmp, 'camera.yaml')
         with open(calib, 'w') as f:
-            K = [model.fx, 0.0, model.cx, 0.0, model.fy, model.cy, 0.0, 0.0, 1.0]
+            K = [float(v) for v in (model.fx, 0.0, model.cx, 0.0, model.fy, model.cy, 0.0,
+                                    0.0, 1.0)]
+            dist = [float(v) for v in model.dist[:5]]
             f.write(f'image_width: {model.width}\nimage_height: {model.height}\n'
                     f'camera_matrix: {{rows: 3, cols: 3, data: {K}}}\n'
                     f'distortion_model: plumb_bob\ndistortion_coefficients: '
-                    f'{{rows: 1, cols: 5, data: {list(model.dist[:5])}}}\n')
+                    f'{{rows: 1, cols: 5, data: {dist}}}\n')
         with RosGraph(tmp) as g:
             recv = []
             status = g.collect('/vslam/status', VslamStatus)
@@ -228,11 +230,13 @@ def latency_run(frames, model, max_features, seconds=15.0, rate=30.0):
                 st = msg.header.stamp
                 recv.append((now - (st.sec * 1_000_000_000 + st.nanosec)) * 1e-6)
             g.node.create_subscription(PoseStamped, '/vslam/pose', on_pose, 10)
-            g.start('quad_vslam', 'vslam_node', params={'max_features': max_features})
+            vs = g.start('quad_vslam', 'vslam_node', params={'max_features': max_features})
             time.sleep(1.5)
-            g.start('quad_vslam', 'camera_node', params={
+            cam = g.start('quad_vslam', 'camera_node', params={
                 'source': folder, 'rate': rate, 'calibration_file': calib, 'loop': True})
-            status.wait_for(int(seconds * rate), timeout=seconds + 20)
+            if not status.wait_for(int(seconds * rate), timeout=seconds + 20):
+                raise RuntimeError(f'too few /vslam/status messages ({len(status)})\n'
+                                   f'{cam.tail()}\n{vs.tail()}')
         st = status.msgs[10:]
         lat_node = np.array([s.latency_ms for s in st])
         proc = np.array([s.processing_time_ms for s in st])

@@ -26,6 +26,7 @@ setup(
             'bag_record = quad_sim.bag.record:main',
             'bag_play = quad_sim.bag.play:main',
             'bag_info = quad_sim.bag.info:main',
+            'evaluate = quad_sim.evaluation.cli:main',
         ],
     },
 )

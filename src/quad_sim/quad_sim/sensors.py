@@ -41,7 +41,7 @@ class Imu:
         self._walk_a = noise.accel_bias_walk * sdt
 
     def sample(self, omega, specific_force):
-        """(gyro [rad/s], accel [m/s^2]) tuples for true body rate and specific force (3 each).
+        """(gyro [rad/s], accel [m/s^2]) arrays for true body rate and specific force (3 each).
 
         Scalar arithmetic on purpose: this runs at every IMU tick and small numpy ops cost more.
         """
@@ -55,7 +55,7 @@ class Imu:
         wg, wa = self._walk_g, self._walk_a
         self.gyro_bias = [bg[0] + n[6] * wg, bg[1] + n[7] * wg, bg[2] + n[8] * wg]
         self.accel_bias = [ba[0] + n[9] * wa, ba[1] + n[10] * wa, ba[2] + n[11] * wa]
-        return gyro, accel
+        return np.array(gyro), np.array(accel)
 
 
 def earth_field_enu(total_t=48e-6, inclination_deg=60.0, declination_deg=0.0):
