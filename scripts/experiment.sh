@@ -46,7 +46,8 @@ PARAMS="$ROOT/experiments/$NAME.yaml"
 read -r -a NODES < "$ROOT/experiments/$NAME.nodes"
 
 SIM_ARGS=(--params-file "$PARAMS")
-[ -n "$DURATION" ] && SIM_ARGS+=(-p "duration:=$DURATION")
+# Floats for the double parameters even when given as "30".
+[ -n "$DURATION" ] && SIM_ARGS+=(-p "duration:=$(python -c "print(float('$DURATION'))")")
 [ -n "$SEED" ] && SIM_ARGS+=(-p "seed:=$SEED")
 [ "$REALTIME" = 1 ] && SIM_ARGS+=(-p time_mode:=realtime)
 
@@ -83,7 +84,8 @@ start() {  # start NAME PKG EXE ARGS...
   PIDS+=($!); NAMES+=("$label")
 }
 
-start bag_record quad_sim bag_record -o "$RUN/bag" --zstd --all
+start bag_record quad_sim bag_record -o "$RUN/bag" --zstd --all \
+  -x /rosout /parameter_events /vslam/debug_image --ros-args -p use_sim_time:=true
 sleep 1.0
 for node in "${NODES[@]}"; do
   case "$node" in

@@ -2,9 +2,9 @@
 /**:
   ros__parameters:
     kp_rp: 1.0                   # [rad/s per rad] roll/pitch P gain
-    ki_rp: 0.2                   # [rad/s^2 per rad] roll/pitch I gain (bias estimate)
-    kp_yaw: 1.0                  # [rad/s per rad] magnetometer yaw P gain
-    ki_yaw: 0.2                  # [rad/s^2 per rad]
+    ki_rp: 0.5                   # [rad/s^2 per rad] roll/pitch I gain (bias estimate)
+    kp_yaw: 0.3                  # [rad/s per rad] magnetometer yaw P gain
+    ki_yaw: 0.02                 # [rad/s^2 per rad]
     accel_lpf_tau: 0.0           # [s] accelerometer low-pass time constant (0 = off)
     accel_weight_band: 0.5       # [-] |1 - |a|/g| where the accel weight reaches 0
     gravity: 9.80665             # [m/s^2]

@@ -51,11 +51,16 @@ G0 = 9.80665  # standard gravity [m/s^2]
 class DcmParams:
     """Gains and filters of the DCM estimator (all continuous-time, independent of rate)."""
 
+    # Default gains: grid search of bench/bench_attitude.py on quad_sim rig logs (seeds not
+    # used for the comparison); roll/pitch PI poles -0.5 +- 0.5j, yaw PI poles -0.1, -0.2.
     kp_rp: float = 1.0            # roll/pitch proportional gain [rad/s per rad of error]
-    ki_rp: float = 0.2            # roll/pitch integral gain [rad/s^2 per rad]
-    kp_yaw: float = 1.0           # yaw (magnetometer) proportional gain [rad/s per rad]
-    ki_yaw: float = 0.2           # yaw integral gain [rad/s^2 per rad]
-    accel_lpf_tau: float = 0.0    # accelerometer low-pass time constant [s] (0 = off)
+    ki_rp: float = 0.5            # roll/pitch integral gain [rad/s^2 per rad]
+    kp_yaw: float = 0.3           # yaw (magnetometer) proportional gain [rad/s per rad]
+    ki_yaw: float = 0.02          # yaw integral gain [rad/s^2 per rad]
+    # Accelerometer low-pass time constant [s] (0 = off). For vibration; the filter runs in
+    # body axes, so under rotation it lags the gravity direction: on the rig logs of
+    # bench_attitude.py 0.01 s costs 3 % and 0.03 s doubles the RMS error, hence off by default.
+    accel_lpf_tau: float = 0.0
     accel_weight_band: float = 0.5  # |1 - |a|/g| at which the accel weight reaches 0 [-]
     gravity: float = G0           # local gravity magnitude [m/s^2]
     integral_limit: float = 0.2   # clamp of each component of omega_I (max bias) [rad/s]

@@ -79,7 +79,8 @@ def test_converges_static_from_wrong_start():
     rs, gyro, accel, mag = _trajectory(n, dt, lambda t: (0, 0, 0), r0=r_true,
                                        gyro_sd=0.002, acc_sd=0.05, mag_sd=2e-7)
     st = dcm.state_from_matrix(np.eye(3))    # 0.2/0.3/0.8 rad off
-    out, _, _ = dcm.run(gyro, accel, mag, dt, state=st)
+    fast = dcm.DcmParams(kp_rp=1.0, ki_rp=0.2, kp_yaw=1.0, ki_yaw=0.2)
+    out, _, _ = dcm.run(gyro, accel, mag, dt, fast, state=st)
     assert _angle_err(out[0], r_true) > 30
     errs = [_angle_err(out[k], r_true) for k in range(n - 200, n)]
     assert max(errs) < 0.5
@@ -141,8 +142,9 @@ def test_mag_correction_sign():
     # Estimate yaw 0, truth yaw 0.5: the yaw estimate must move toward 0.5.
     r_true = dcm.matrix_from_euler(0, 0, 0.5)
     st = dcm.state_from_matrix(np.eye(3))
+    p = dcm.DcmParams(kp_yaw=1.0, ki_yaw=0.0)
     for _ in range(2000):
-        st = dcm.update(st, (0, 0, 0), (0, 0, G), r_true.T @ MAG_W, 0.005)
+        st = dcm.update(st, (0, 0, 0), (0, 0, G), r_true.T @ MAG_W, 0.005, p)
     assert abs(dcm.euler_zyx(st.r)[2] - 0.5) < 0.02
 
 

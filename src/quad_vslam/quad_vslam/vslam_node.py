@@ -12,7 +12,7 @@ import numpy as np
 from quad_interfaces.msg import VslamStatus
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 import rclpy
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Image, Imu, PointCloud2
@@ -83,6 +83,8 @@ class VslamNode(Node):
             description='align the attitude to the first /imu/data orientation'))
         self.declare_parameter('imu_max_age', 0.5, _descriptor(
             'IMU attitude older than this (vs the image stamp) is not used [s]', (0.0, 1e6)))
+        self.declare_parameter('events_executor', False, ParameterDescriptor(
+            description='spin with rclpy.experimental.EventsExecutor (lower overhead)'))
         self.declare_parameter('map_frame', 'map', ParameterDescriptor(description='map frame'))
         self.declare_parameter('map_publish_every', 5, _descriptor(
             'publish /vslam/map every n processed frames', (1, 10000)))
@@ -343,7 +345,13 @@ def main(args=None):
     node = None
     try:
         node = VslamNode()
-        rclpy.spin(node)
+        if node.get_parameter('events_executor').value:
+            from rclpy.experimental import EventsExecutor
+            executor = EventsExecutor()
+        else:
+            executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

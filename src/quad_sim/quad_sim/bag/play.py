@@ -1,13 +1,14 @@
 """bag_play: publish a recorded bag with its timing and QoS, like `ros2 bag play`.
 
-    bag_play DIR [--rate R] [--start S] [--topics T ...] [--loop] [--clock [HZ]]
-             [--delay S] [--ros-args ...]
+    bag_play DIR [--rate R] [--start S] [--topics T ...] [--exclude T ...] [--loop]
+             [--clock [HZ]] [--delay S] [--lockstep TRIGGER:ANSWER] [--ros-args ...]
 
 Serialized messages are published as they are (no decoding) on publishers created with the
 QoS recorded in the bag. With --clock, /clock carries the bag time (for use_sim_time).
 """
 import argparse
 import importlib
+import struct
 import sys
 import time
 
@@ -34,6 +35,13 @@ def publisher_qos(conn):
                     else DurabilityPolicy.VOLATILE))
 
 
+def header_stamp_ns(data):
+    """Header stamp of a serialized message whose first field is std_msgs/Header [ns]."""
+    # After the 4-byte CDR encapsulation header, whose second byte says the byte order.
+    sec, nsec = struct.unpack_from('<iI' if data[1] & 1 else '>iI', data, 4)
+    return sec * 1_000_000_000 + nsec
+
+
 def import_type(msgtype):
     pkg, kind, name = msgtype.split('/')
     return getattr(importlib.import_module(f'{pkg}.{kind}'), name)
@@ -45,12 +53,19 @@ def parse_args(argv):
     p.add_argument('-r', '--rate', type=float, default=1.0, help='playback rate factor')
     p.add_argument('--start', type=float, default=0.0, help='skip the first S seconds')
     p.add_argument('--topics', nargs='+', help='replay only these topics')
+    p.add_argument('-x', '--exclude', nargs='+', default=[], help='do not replay these topics')
     p.add_argument('-l', '--loop', action='store_true', help='play again at the end')
     p.add_argument('--clock', nargs='?', type=float, const=100.0, default=None,
                    metavar='HZ', help='publish /clock at HZ (default 100) with the bag time')
     p.add_argument('-d', '--delay', type=float, default=0.0,
                    help='wait S wall seconds after creating publishers (discovery)')
     p.add_argument('--quiet', action='store_true', help='no progress line')
+    p.add_argument('--lockstep', metavar='TRIGGER:ANSWER',
+                   help='after each TRIGGER message wait for an ANSWER message with the same '
+                        'header stamp (e.g. /camera/image_raw:/vslam/status), so a replay '
+                        'does not depend on how fast the machine is')
+    p.add_argument('--lockstep-timeout', type=float, default=2.0,
+                   help='wall seconds to wait for a lockstep answer')
     args = p.parse_args(argv)
     if not args.rate > 0:
         p.error('--rate must be > 0')
@@ -64,7 +79,8 @@ class Player:
         self.reader = reader
         self.args = args
         conns = [c for c in reader.connections
-                 if not args.topics or c.topic in args.topics]
+                 if (not args.topics or c.topic in args.topics)
+                 and c.topic not in args.exclude]
         missing = set(args.topics or []) - {c.topic for c in conns}
         if missing:
             raise BagError(f'{reader.path}: topics not in bag: {" ".join(sorted(missing))}')
@@ -86,6 +102,29 @@ class Player:
         self.end_ns = reader.end_time
         self.published = 0
         self.last_clock = 0
+        self.trigger = self.answer = None
+        self.answered = set()
+        self.timeouts = 0
+        if args.lockstep:
+            self._setup_lockstep(args.lockstep)
+
+    def _setup_lockstep(self, spec):
+        try:
+            self.trigger, self.answer = spec.split(':')
+        except ValueError:
+            raise BagError(f'--lockstep takes TRIGGER:ANSWER topics, not {spec!r}') from None
+        if self.trigger not in {c.topic for c in self.conns}:
+            raise BagError(f'{self.reader.path}: lockstep trigger {self.trigger} not replayed')
+        deadline = time.monotonic() + 10.0
+        while True:
+            types = dict(self.node.get_topic_names_and_types()).get(self.answer)
+            if types:
+                break
+            if time.monotonic() > deadline:
+                raise BagError(f'lockstep: nobody publishes {self.answer} (waited 10 s)')
+            time.sleep(0.05)
+        self.node.create_subscription(import_type(types[0]), self.answer, self._on_answer,
+                                      QoSProfile(depth=100), raw=True)
 
     def _publish_clock(self, bag_ns):
         # /clock never goes backwards, even when a late message's stamp is behind the pacing.
@@ -102,8 +141,9 @@ class Player:
         clock_period = 1.0 / self.args.clock if self.args.clock else None
         t0_wall = time.monotonic()
         next_clock = 0.0
-        last_progress = 0.0
+        last_progress = -1.0
         span = max(1, self.end_ns - self.start_ns)
+        tty = sys.stderr.isatty()
         for conn, ts, data in iter_messages(self.reader, self.conns, self.start_ns):
             due = (ts - self.start_ns) / 1e9 / rate
             while True:
@@ -121,16 +161,43 @@ class Player:
                 self._publish_clock(ts)
             self.pubs[conn.id].publish(data)
             self.published += 1
-            if not self.args.quiet and now - last_progress > 0.5:
-                last_progress = now
-                frac = (ts - self.start_ns) / span
-                sys.stderr.write(f'\r[bag_play] {frac * 100:5.1f} %  '
-                                 f'{(ts - self.start_ns) / 1e9:8.2f} s  '
-                                 f'{self.published} msgs')
+            if conn.topic == self.trigger:
+                # Lockstep: the pacing clock stands still while the answer is awaited.
+                waited = self._await_answer(header_stamp_ns(data))
+                t0_wall += waited
+                next_clock += waited
+            frac = (ts - self.start_ns) / span
+            if not self.args.quiet and (frac - last_progress > (0.002 if tty else 0.1)):
+                last_progress = frac
+                line = (f'[bag_play] {frac * 100:5.1f} %  {(ts - self.start_ns) / 1e9:8.2f} s  '
+                        f'{self.published} msgs')
+                sys.stderr.write('\r' + line if tty else line + '\n')
                 sys.stderr.flush()
         if not self.args.quiet:
-            sys.stderr.write(f'\r[bag_play] 100.0 %  {self.published} msgs published\n')
+            sys.stderr.write(f'{chr(13) if tty else ""}[bag_play] 100.0 %  '
+                             f'{self.published} msgs published'
+                             + (f', {self.timeouts} lockstep timeouts' if self.trigger else '')
+                             + '\n')
         return True
+
+    def _await_answer(self, stamp_ns):
+        """Spin until the answer topic carries stamp_ns (or the timeout); returns wall s."""
+        t0 = time.monotonic()
+        while stamp_ns not in self.answered:
+            rclpy.spin_once(self.node, timeout_sec=0.002)
+            if time.monotonic() - t0 > self.args.lockstep_timeout:
+                self.timeouts += 1
+                if self.timeouts == 1:
+                    self.node.get_logger().warning(
+                        f'lockstep: no {self.answer} for {self.trigger} stamped '
+                        f'{stamp_ns / 1e9:.6f} within {self.args.lockstep_timeout} s; '
+                        'continuing (further occurrences are counted)')
+                break
+        self.answered.discard(stamp_ns)
+        return time.monotonic() - t0
+
+    def _on_answer(self, data):
+        self.answered.add(header_stamp_ns(data))
 
 
 def main(argv=None):

@@ -3,8 +3,9 @@
     bag_record -o DIR [TOPIC ...] [--all] [--storage mcap|sqlite3] [--ros-args ...]
 
 Messages are received serialized (raw) and written as they are, with the receive time of the
-node's clock (sim time under use_sim_time). Each topic's type and the QoS its publishers offer
-are discovered from the graph and kept in the bag's metadata. SIGINT/SIGTERM close the bag.
+node's clock: wall time, or with `--ros-args -p use_sim_time:=true` the /clock time
+(simulated flights use that, so bag_play replays them in simulated time). Each topic's type
+and the QoS its publishers offer are discovered from the graph and kept in the bag's metadata. SIGINT/SIGTERM close the bag.
 Everything received is flushed to disk every `--flush` seconds (default 0.5), so after a
 `kill -9` `bag_info --repair DIR` restores a bag that lacks at most the last second.
 """
@@ -66,6 +67,7 @@ class Recorder(Node):
         self.sidecar = []
         self.counts = {}
         self.warned = set()
+        self.early = []  # messages received before the first /clock (use_sim_time)
         self._write_sidecar()
         self.create_timer(0.25, self.discover)
         self.create_timer(flush_s, lambda: flush_writer(self.writer))
@@ -114,7 +116,19 @@ class Recorder(Node):
 
     def _make_cb(self, topic, conn):
         def cb(data):
-            self.writer.write(conn, self.get_clock().now().nanoseconds, data)
+            now = self.get_clock().now().nanoseconds
+            if now == 0:
+                # use_sim_time and no /clock yet: keep the message until the clock starts,
+                # rather than stamping it 0 (which would put it ~forever before the rest).
+                if len(self.early) < 100000:
+                    self.early.append((conn, topic, data))
+                return
+            if self.early:
+                for c, t, d in self.early:
+                    self.writer.write(c, now, d)
+                    self.counts[t] += 1
+                self.early.clear()
+            self.writer.write(conn, now, data)
             self.counts[topic] += 1
         return cb
 

@@ -1,0 +1,70 @@
+#!/usr/bin/env bash
+# Replay a recorded flight's sensor topics into fresh estimators and evaluate the result:
+# how changes to dcm_node / vslam_node are judged on recorded (simulated or real) flights.
+#
+#   scripts/replay.sh BAG [--out DIR] [--rate R] [--params FILE] [--name NAME]
+#
+# Plays BAG (without its estimate topics and /clock) with bag_play --clock into dcm_node and
+# vslam_node (use_sim_time), records their outputs together with the replayed topics into
+# DIR/NAME/bag, then runs evaluate into DIR. --params: a ROS parameter file for the nodes
+# (default experiments/replay.yaml). The replay is in lockstep with V-SLAM (bag_play waits
+# for the /vslam/status of every image), so results do not depend on machine load; --rate
+# sets the pacing in between (default 1.0).
+set -euo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+BAG="${1:-}"
+[ -n "$BAG" ] && [ -d "$BAG" ] || { echo "usage: $0 BAG [--out DIR] [--rate R]" >&2; exit 2; }
+BAG="$(cd "$BAG" && pwd)"
+shift
+OUT="$ROOT/out/replay"; RATE=1.0; PARAMS="$ROOT/experiments/replay.yaml"; NAME=""
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --out) OUT="$2"; shift 2 ;;
+    --rate) RATE="$2"; shift 2 ;;
+    --params) PARAMS="$2"; shift 2 ;;
+    --name) NAME="$2"; shift 2 ;;
+    *) echo "replay.sh: unknown option $1" >&2; exit 2 ;;
+  esac
+done
+[ -n "$NAME" ] || NAME="$(basename "$(dirname "$BAG")")_replay"
+mkdir -p "$OUT"; OUT="$(cd "$OUT" && pwd)"
+RUN="$OUT/$NAME"; rm -rf "$RUN"; mkdir -p "$RUN/logs"
+# shellcheck source=/dev/null
+source "$ROOT/scripts/env.sh"
+export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+export ROS_DOMAIN_ID="${QUAD_DOMAIN_ID:-$(( 60 + RANDOM % 40 ))}"
+export ROS_LOG_DIR="$RUN/logs/ros"
+"$ROOT/scripts/ros2run" quad_sim bag_info --no-verify "$BAG" > /dev/null  # clear error if bad
+
+PIDS=()
+cleanup() {
+  local pid
+  for pid in "${PIDS[@]}"; do kill -INT "$pid" 2>/dev/null || true; done
+  for _ in $(seq 100); do
+    local alive=0
+    for pid in "${PIDS[@]}"; do kill -0 "$pid" 2>/dev/null && alive=1; done
+    [ $alive = 0 ] && break
+    sleep 0.1
+  done
+  for pid in "${PIDS[@]}"; do kill -KILL "$pid" 2>/dev/null || true; done
+  PIDS=()
+}
+trap cleanup EXIT
+trap 'exit 130' INT TERM
+start() {
+  local label="$1"; shift
+  "$ROOT/scripts/ros2run" "$@" > "$RUN/logs/$label.log" 2>&1 &
+  PIDS+=($!)
+}
+start bag_record quad_sim bag_record -o "$RUN/bag" --zstd --all -x /rosout /parameter_events \
+  /camera/image_raw /vslam/debug_image --ros-args -p use_sim_time:=true
+start dcm_node quad_attitude dcm_node --ros-args --params-file "$PARAMS"
+start vslam_node quad_vslam vslam_node --ros-args --params-file "$PARAMS"
+sleep 2.0
+echo "replay: playing $BAG at rate $RATE"
+"$ROOT/scripts/ros2run" quad_sim bag_play "$BAG" --rate "$RATE" --clock --delay 1.0 \
+  --lockstep /camera/image_raw:/vslam/status --exclude /clock /imu/data /vslam/pose /vslam/pose_cov /vslam/status /vslam/map \
+  /vslam/debug_image /rosout /parameter_events
+sleep 1.0
+cleanup
+"$ROOT/scripts/ros2run" quad_sim evaluate "$RUN/bag" --name "$NAME" --out "$OUT" --merge
