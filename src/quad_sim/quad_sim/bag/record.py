@@ -5,7 +5,8 @@
 Messages are received serialized (raw) and written as they are, with the receive time of the
 node's clock: wall time, or with `--ros-args -p use_sim_time:=true` the /clock time
 (simulated flights use that, so bag_play replays them in simulated time). Each topic's type
-and the QoS its publishers offer are discovered from the graph and kept in the bag's metadata. SIGINT/SIGTERM close the bag.
+and the QoS its publishers offer are discovered from the graph and kept in the bag's metadata.
+SIGINT/SIGTERM close the bag.
 Everything received is flushed to disk every `--flush` seconds (default 0.5), so after a
 `kill -9` `bag_info --repair DIR` restores a bag that lacks at most the last second.
 """
