@@ -202,7 +202,7 @@ def desk_run():
             'reset_count': v.reset_count}
 
 
-def latency_run(frames, model, max_features, seconds=15.0, rate=30.0, events=False):
+def latency_run(frames, model, max_features, seconds=15.0, rate=30.0):
     """camera_node plays the frames into vslam_node; latency seen by vslam_node and by us."""
     from geometry_msgs.msg import PoseStamped
     from harness import RosGraph
@@ -230,8 +230,7 @@ def latency_run(frames, model, max_features, seconds=15.0, rate=30.0, events=Fal
                 st = msg.header.stamp
                 recv.append((now - (st.sec * 1_000_000_000 + st.nanosec)) * 1e-6)
             g.node.create_subscription(PoseStamped, '/vslam/pose', on_pose, 10)
-            vs = g.start('quad_vslam', 'vslam_node', params={
-                'max_features': max_features, 'events_executor': events})
+            vs = g.start('quad_vslam', 'vslam_node', params={'max_features': max_features})
             time.sleep(1.5)
             cam = g.start('quad_vslam', 'camera_node', params={
                 'source': folder, 'rate': rate, 'calibration_file': calib, 'loop': True})
@@ -242,7 +241,7 @@ def latency_run(frames, model, max_features, seconds=15.0, rate=30.0, events=Fal
         lat_node = np.array([s.latency_ms for s in st])
         proc = np.array([s.processing_time_ms for s in st])
         lat_rx = np.array(recv[10:])
-        return {'max_features': max_features, 'events_executor': events, 'frames': len(st),
+        return {'max_features': max_features, 'frames': len(st),
                 'node_latency_ms_median': float(np.median(lat_node)),
                 'node_latency_ms_p90': float(np.percentile(lat_node, 90)),
                 'node_processing_ms_median': float(np.median(proc)),
@@ -304,12 +303,10 @@ def main():
               f'{d["match_ratio"]:.3f}, features added {d["features_added_total"]}, '
               f'{d["proc_ms_median"]:.2f} ms median / {d["proc_ms_p90"]:.2f} ms p90')
     if 'latency' in sections:
-        result['latency'] = [latency_run(frames, model, nf, events=ev)
-                             for nf in (15, 30) for ev in (False, True)]
+        result['latency'] = [latency_run(frames, model, nf) for nf in (15, 30)]
         print('\nimage stamp -> pose latency through DDS (camera_node -> vslam_node -> bench)')
         for r in result['latency']:
-            ex = 'EventsExecutor' if r['events_executor'] else 'SingleThreaded'
-            print(f'  {r["max_features"]:2d} features, {ex}: '
+            print(f'  {r["max_features"]:2d} features: '
                   f'in-node {r["node_latency_ms_median"]:.2f} ms median / '
                   f'{r["node_latency_ms_p90"]:.2f} p90 (processing '
                   f'{r["node_processing_ms_median"]:.2f}), received here '

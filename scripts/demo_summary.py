@@ -10,7 +10,14 @@ def f(x, fmt='{:6.2f}'):
 def main(path):
     exps = json.load(open(path))['experiments']
     print('\n== Results against the thesis ==')
-    hm = exps.get('hand_moved', {}).get('estimators', {})
+    if 'hand_moved' in exps:
+        hand_moved(exps['hand_moved'].get('estimators', {}))
+    for name in ('vision_hold', 'imu_hold', 'single_axis'):
+        if exps.get(name, {}).get('control'):
+            control(name, exps[name]['control'])
+
+
+def hand_moved(hm):
     v = hm.get('vslam', {})
     vd, vt = v.get('vs_dcm', {}), v.get('vs_truth', {})
     dt = hm.get('dcm', {}).get('vs_truth', {})
@@ -21,27 +28,28 @@ def main(path):
         a = vd.get(axis, {})
         print(f'  {axis:5s} V-SLAM - IMU mean/std   {thesis[0]:4.2f} / {thesis[1]:4.2f}   '
               f'{f(a.get("mean_deg"))} / {f(a.get("std_deg"))} deg')
+    va = v.get('vs_truth_aligned', {})
     for axis in ('roll', 'pitch', 'yaw'):
         print(f'  {axis:5s} rms vs ground truth     n/a           V-SLAM '
               f'{f(vt.get(axis, {}).get("rms_deg"))}  '
+              f'(alignment removed {f(va.get(axis, {}).get("rms_deg"))})  '
               f'DCM {f(dt.get(axis, {}).get("rms_deg"))} deg')
     print(f'  latency (image -> pose)        ~1000 ms      {f(lat.get("median"), "{:6.1f}")} ms '
           f'median, p99 {f(lat.get("p99"), "{:6.1f}")} ms')
     print(f'  estimate rate                  10 Hz         {f(v.get("rate_hz"), "{:6.1f}")} Hz')
-    for name in ('vision_hold', 'imu_hold'):
-        c = exps.get(name, {}).get('control')
-        if not c:
-            continue
-        s = c['settled']
-        steps = [st for st in c['steps'] if st['axis'] == 'yaw']
-        print(f'{name}: roll/pitch/yaw rms vs reference (settled) '
-              f'{f(s["roll"]["rms_deg"])} / {f(s["pitch"]["rms_deg"])} / '
-              f'{f(s["yaw"]["rms_deg"])} deg; vision source '
-              f'{100 * c["vision_source_fraction"]:.0f} % of the time')
-        for st in steps:
-            print(f'    yaw step {st["from_deg"]:+6.1f} -> {st["to_deg"]:+6.1f} deg at '
-                  f'{st["t"]:5.1f} s: overshoot {f(st["overshoot_pct"], "{:5.1f}")} %, '
-                  f'final error {f(st["final_error_deg"])} deg')
+
+
+def control(name, c):
+    s = c['settled']
+    steps = c['steps']
+    print(f'{name}: roll/pitch/yaw rms vs reference (settled) '
+          f'{f(s["roll"]["rms_deg"])} / {f(s["pitch"]["rms_deg"])} / '
+          f'{f(s["yaw"]["rms_deg"])} deg; vision source '
+          f'{100 * c["vision_source_fraction"]:.0f} % of the time')
+    for st in steps:
+        print(f'    {st["axis"]} step {st["from_deg"]:+6.1f} -> {st["to_deg"]:+6.1f} deg at '
+              f'{st["t"]:5.1f} s: overshoot {f(st["overshoot_pct"], "{:5.1f}")} %, '
+              f'final error {f(st["final_error_deg"])} deg')
 
 
 if __name__ == '__main__':

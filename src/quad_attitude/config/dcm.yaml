@@ -14,6 +14,7 @@
     second_order: true           # false = first-order update of eq. 3.32
     max_dt: 0.1                  # [s] longer gaps are not integrated
     mag_timeout: 0.5             # [s]
+    init_average: 0.25           # [s] samples averaged for the initial attitude
     init_mag_wait: 1.0           # [s]
     reset_on_backwards_jump: 1.0 # [s]
     orientation_stddev_rp: 0.02  # [rad] reported in orientation_covariance

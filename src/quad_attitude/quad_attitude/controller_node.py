@@ -21,11 +21,13 @@ sticks (throttle low -> disarmed). Before any RC message the controller is disar
 An attitude older than ``attitude_timeout`` (or none yet) also keeps the motors stopped.
 """
 import math
+import sys
 
 from geometry_msgs.msg import PoseStamped
 from quad_attitude import controller as ctl
 from quad_attitude import conversions as cv
 from quad_attitude import dcm
+from quad_attitude import startup
 from quad_interfaces.msg import ControllerStatus, MotorCommand, RcChannels
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 import rclpy
@@ -37,6 +39,7 @@ from sensor_msgs.msg import Imu
 
 IMU, VISION = ControllerStatus.SOURCE_IMU, ControllerStatus.SOURCE_VISION
 RC_MIN_US, RC_MAX_US = 800, 2200     # pulses outside this are not a receiver reading
+GAP_LOG_PERIOD = 5.0                 # stamp seconds between two IMU gap warnings at most
 
 
 def _desc(text, lo=None, hi=None):
@@ -146,6 +149,7 @@ class ControllerNode(Node):
         self.rc_failsafe = True
         self.last_stamp = None
         self._warned = set()
+        self._gap_logged = None      # (stamp, gap) of the last IMU gap warning [s]
 
         self.pub_cmd = self.create_publisher(MotorCommand, '/motors/command', 10)
         status_qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -228,9 +232,18 @@ class ControllerNode(Node):
             self.raw_gyro.pop(next(iter(self.raw_gyro)))
 
         dt = 0.0 if self.last_t is None else t - self.last_t
-        if dt < 0.0 or dt > self.max_dt:
+        if dt < 0.0:
             self.warn_once('raw:dt', f'/imu/data_raw: stamp step {dt:.3f} s outside '
                            f'(0, {self.max_dt}] s; integrators not advanced')
+            dt = 0.0
+        elif dt > self.max_dt:
+            # a gap is an episode: one line each, at most one per GAP_LOG_PERIOD of stamps
+            # unless twice as long as the last one logged
+            if (self._gap_logged is None or t - self._gap_logged[0] >= GAP_LOG_PERIOD
+                    or dt > 2.0 * self._gap_logged[1]):
+                self._gap_logged = (t, dt)
+                self.get_logger().warning(f'/imu/data_raw: gap of {dt:.3f} s outside '
+                                          f'(0, {self.max_dt}] s; integrators not advanced')
             dt = 0.0
         if self.last_t is None or t > self.last_t:
             self.last_t = t
@@ -318,18 +331,29 @@ class ControllerNode(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
     try:
-        node = ControllerNode()
-        rclpy.spin(node)
+        rclpy.init(args=args)
+    except startup.CONFIG_ERRORS as exc:    # malformed --ros-args or parameter file
+        print(f'controller_node: {startup.error_text(exc)}', file=sys.stderr)
+        return startup.EXIT_CODE
+    node = None
+    code = 0
+    try:
+        try:
+            node = ControllerNode()
+        except startup.CONFIG_ERRORS as exc:    # out-of-range / wrongly typed parameter
+            print(f'controller_node: {startup.error_text(exc)}', file=sys.stderr)
+            code = startup.EXIT_CODE
+        else:
+            rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+    return code
 
 
 if __name__ == '__main__':
-    main()
+    sys.exit(main())

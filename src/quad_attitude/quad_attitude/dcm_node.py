@@ -4,20 +4,24 @@ dt comes from consecutive message stamps. Every /imu/data_raw sample that is use
 /imu/data message with the same header. Bad samples (non-finite, absurd magnitude, repeated or
 backwards stamps) are dropped with one warning per kind; gaps longer than ``max_dt`` are not
 integrated (the estimate resumes from the last state; the drift correction pulls it back).
-The attitude is initialised from the first valid accelerometer + magnetometer pair (tilt and
-heading), or from the accelerometer alone (yaw = 0) if no magnetometer sample arrived within
-``init_mag_wait`` seconds of stamp time.
+The attitude is initialised from the mean of the first ``init_average`` seconds of valid
+accelerometer + magnetometer samples (tilt and heading), or from the accelerometer alone
+(yaw = 0) if no magnetometer sample arrived within ``init_mag_wait`` seconds of stamp time.
 """
 import math
+import sys
 
 from quad_attitude import conversions as cv
 from quad_attitude import dcm
+from quad_attitude import startup
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Imu, MagneticField
+
+GAP_LOG_PERIOD = 5.0    # stamp seconds between two IMU gap warnings at most
 
 
 def _desc(text, lo=None, hi=None):
@@ -57,6 +61,8 @@ class DcmNode(Node):
             'longer stamp gaps are not integrated [s]', 0.001, 10.0)).value
         self.mag_timeout = f('mag_timeout', 0.5, _desc(
             'magnetometer samples older than this are not used [s]', 0.0, 10.0)).value
+        self.init_average = f('init_average', 0.25, _desc(
+            'average this long of samples for the initial attitude [s]', 0.0, 10.0)).value
         self.init_mag_wait = f('init_mag_wait', 1.0, _desc(
             'wait this long for a magnetometer sample before initialising without one [s]',
             0.0, 60.0)).value
@@ -80,6 +86,7 @@ class DcmNode(Node):
         self.first_t = None
         self.mag = None         # (t, (x, y, z))
         self._warned = set()
+        self._gap_logged = None     # (stamp, gap) of the last gap warning [s]
         self.pub = self.create_publisher(Imu, '/imu/data', qos_profile_sensor_data)
         self.create_subscription(Imu, '/imu/data_raw', self.on_imu, qos_profile_sensor_data)
         self.create_subscription(MagneticField, '/imu/mag', self.on_mag, qos_profile_sensor_data)
@@ -133,8 +140,14 @@ class DcmNode(Node):
             return
         self.last_t = t
         if dt > self.max_dt:
-            self.warn_once('imu:gap', f'/imu/data_raw: gap of {dt:.3f} s > max_dt '
-                           f'{self.max_dt:.3f} s not integrated; estimate resumes')
+            # One line per gap (an episode, not a per-sample problem), at most one per
+            # GAP_LOG_PERIOD of stamp time unless it is twice as long as the last one logged.
+            if (self._gap_logged is None or t - self._gap_logged[0] >= GAP_LOG_PERIOD
+                    or dt > 2.0 * self._gap_logged[1]):
+                self._gap_logged = (t, dt)
+                self.get_logger().warning(f'/imu/data_raw: gap of {dt:.3f} s > max_dt '
+                                          f'{self.max_dt:.3f} s not integrated; estimate '
+                                          'resumes')
             self.pub.publish(cv.imu_estimate_msg(msg, self.state, self.cov))
             return
         self.state = dcm.update(self.state, gyro, accel, mag, dt, self.params)
@@ -143,8 +156,19 @@ class DcmNode(Node):
     def _initialise(self, t, accel, mag, msg):
         if self.first_t is None:
             self.first_t = t
-        if mag is None and self.params.use_mag and t - self.first_t < self.init_mag_wait:
+            self._init_acc, self._init_mag = [], {}
+        # Average the first init_average seconds of samples: one noisy sample would start
+        # the estimate a degree or more off in tilt and heading.
+        self._init_acc.append(accel)
+        if mag is not None:
+            self._init_mag[self.mag[0]] = mag
+        if t - self.first_t < self.init_average:
+            return
+        if not self._init_mag and self.params.use_mag and t - self.first_t < self.init_mag_wait:
             return      # wait a little for a magnetometer sample
+        accel = [sum(c) / len(self._init_acc) for c in zip(*self._init_acc)]
+        mags = list(self._init_mag.values())
+        mag = [sum(c) / len(mags) for c in zip(*mags)] if mags else None
         try:
             self.state = dcm.initial_state(accel, mag if self.params.use_mag else None,
                                            self.params)
@@ -161,18 +185,29 @@ class DcmNode(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
     try:
-        node = DcmNode()
-        rclpy.spin(node)
+        rclpy.init(args=args)
+    except startup.CONFIG_ERRORS as exc:    # malformed --ros-args or parameter file
+        print(f'dcm_node: {startup.error_text(exc)}', file=sys.stderr)
+        return startup.EXIT_CODE
+    node = None
+    code = 0
+    try:
+        try:
+            node = DcmNode()
+        except startup.CONFIG_ERRORS as exc:    # out-of-range / wrongly typed parameter
+            print(f'dcm_node: {startup.error_text(exc)}', file=sys.stderr)
+            code = startup.EXIT_CODE
+        else:
+            rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+    return code
 
 
 if __name__ == '__main__':
-    main()
+    sys.exit(main())

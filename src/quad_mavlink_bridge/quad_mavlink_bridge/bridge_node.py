@@ -13,6 +13,7 @@ ROS -> autopilot:
   ~/arm (std_srvs/SetBool) and ~/set_mode (std_srvs/Trigger, mode from parameter 'mode').
 """
 import math
+import re
 import sys
 import threading
 import time
@@ -24,6 +25,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 import rclpy
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, qos_profile_sensor_data, QoSProfile,
@@ -549,19 +551,34 @@ def main(args=None):
     # The MAVLink reader thread must get the GIL soon after select() returns: a short switch
     # interval (default 5 ms) keeps the added latency of the 200 Hz streams low.
     sys.setswitchinterval(0.0005)
-    rclpy.init(args=args)
-    node = None
     try:
-        node = BridgeNode()
-        executor = MultiThreadedExecutor(num_threads=2)
-        rclpy.spin(node, executor=executor)
+        rclpy.init(args=args)
+    except RCLError as exc:   # malformed --ros-args or parameter file
+        text = re.sub(r',? at \S+:\d+', '', ' '.join(str(exc).split()))
+        print(f'bridge_node: cannot start: {text}', file=sys.stderr)
+        return 2
+    node = None
+    code = 0
+    try:
+        try:
+            node = BridgeNode()
+        except (ParameterException, ValueError, TypeError) as exc:
+            text = ' '.join(str(exc).split())
+            if 'Reason: ' in text:
+                text = text.split('Reason: ', 1)[1].rsplit(': ', 1)[0]
+            print(f'bridge_node: bad parameter: {text}; not started', file=sys.stderr)
+            code = 2
+        else:
+            executor = MultiThreadedExecutor(num_threads=2)
+            rclpy.spin(node, executor=executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+    return code
 
 
 if __name__ == '__main__':
-    main()
+    sys.exit(main())

@@ -18,6 +18,7 @@ with code 0 (after exit_linger_s), 'hold' stops publishing and keeps the node al
 from dataclasses import replace
 import math
 import os
+import re
 import signal
 import sys
 import threading
@@ -35,7 +36,8 @@ from quad_sim.sensors import ImuNoise
 from quad_sim.simulator import SimConfig, Simulator
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 import rclpy
-from rclpy.exceptions import InvalidParameterValueException
+from rclpy._rclpy_pybind11 import RCLError
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data, QoSProfile
@@ -447,7 +449,12 @@ class SimNode(Node):
 
 def main(args=None):
     sys.setswitchinterval(0.001)   # let the receiving thread in quickly
-    rclpy.init(args=args)
+    try:
+        rclpy.init(args=args)
+    except RCLError as e:   # malformed --ros-args or parameter file
+        text = re.sub(r',? at \S+:\d+', '', ' '.join(str(e).split()))
+        print(f'sim_node: cannot start: {text}', file=sys.stderr)
+        return 2
     node = None
     code = 0
     try:
@@ -468,7 +475,7 @@ def main(args=None):
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ValueError, KeyError, TypeError, OSError, yaml.YAMLError,
-            InvalidParameterValueException) as e:
+            ParameterException) as e:
         if not rclpy.ok():
             return 0    # a shutdown signal arrived while the node was being built
         print(f'sim_node: configuration error: {e!s}', file=sys.stderr)

@@ -63,3 +63,21 @@ def test_tum_format():
     lines = metrics.tum_lines([1.5], [[0, 0, 0, 1]], [[1, 2, 3]])
     assert lines == ['1.500000000 1.000000 2.000000 3.000000 0.000000000 0.000000000 '
                      '0.000000000 1.000000000']
+
+
+def test_align_world_removes_constant_frame_rotation():
+    rng = np.random.default_rng(3)
+    t = np.linspace(0, 20, 2001)
+    truth_e = np.column_stack([10 * np.sin(0.5 * t), 8 * np.cos(0.3 * t), 40 * np.sin(0.1 * t)])
+    truth = metrics.Series(t, metrics.euler_deg_to_quat(truth_e))
+    w = Rotation.from_euler('ZYX', [2.0, -0.5, 1.0], degrees=True)  # yaw, pitch, roll offset
+    noise = Rotation.from_rotvec(rng.normal(0, np.radians(0.05), (len(t), 3)))
+    est = metrics.Series(t, (w * Rotation.from_quat(truth.q) * noise).as_quat())
+    _, err = metrics.attitude_errors(est, truth)
+    assert metrics.axis_stats(err)['yaw']['rms_deg'] > 1.5  # raw: the offset dominates
+    aligned, w_est, angle = metrics.align_world(est, truth)
+    assert angle == pytest.approx(np.degrees(w.magnitude()), abs=0.01)
+    _, err = metrics.attitude_errors(aligned, truth)
+    s = metrics.axis_stats(err)
+    for axis in metrics.AXES:
+        assert s[axis]['rms_deg'] < 0.1, (axis, s[axis])  # only the 0.05° noise remains

@@ -12,7 +12,7 @@ import numpy as np
 from quad_interfaces.msg import VslamStatus
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Image, Imu, PointCloud2
@@ -83,8 +83,6 @@ class VslamNode(Node):
             description='align the attitude to the first /imu/data orientation'))
         self.declare_parameter('imu_max_age', 0.5, _descriptor(
             'IMU attitude older than this (vs the image stamp) is not used [s]', (0.0, 1e6)))
-        self.declare_parameter('events_executor', False, ParameterDescriptor(
-            description='spin with rclpy.experimental.EventsExecutor (lower overhead)'))
         self.declare_parameter('map_frame', 'map', ParameterDescriptor(description='map frame'))
         self.declare_parameter('map_publish_every', 5, _descriptor(
             'publish /vslam/map every n processed frames', (1, 10000)))
@@ -104,6 +102,7 @@ class VslamNode(Node):
         self.last_stamp = None
         self.period = None
         self.last_seq = None
+        self._pending = None
         self.frames_dropped = 0
         self.frames = 0
         self.resets = 0
@@ -169,6 +168,9 @@ class VslamNode(Node):
         if self.imu_q is not None and self.align_on_start:
             self.vslam.reset(self.imu_q)
             self.aligned = True
+        pending, self._pending = self._pending, None
+        if first and pending is not None and pending[0].header.stamp == msg.header.stamp:
+            self._on_image(*pending)      # the image that arrived just before its info
 
     def _on_imu(self, msg):
         if msg.orientation_covariance[0] < 0:
@@ -210,9 +212,11 @@ class VslamNode(Node):
                 self.period = 0.99 * self.period + 0.01 * min(dt, 2 * self.period)
             self.frames_dropped += max(0, int(round(dt / self.period)) - 1)
 
-    def _on_image(self, msg, info=None):
+    def _on_image(self, msg, info):
         t_wall0 = time.perf_counter()
         if self.vslam is None:
+            # kept: its camera info (same stamp) may still be on the way
+            self._pending = (msg, info)
             self._warn_once('noinfo', 'image received before a valid /camera/camera_info: '
                                       'frame skipped')
             return
@@ -335,6 +339,11 @@ class VslamNode(Node):
                                 f'yaw {rpy[2]:.1f} deg')
         return response
 
+    def summary(self):
+        resets = self.resets + (self.vslam.reset_count if self.vslam else 0)
+        return (f'processed {self.frames} frames, dropped {self.frames_dropped}, last image '
+                f'sequence number {self.last_seq}, resets {resets}')
+
 
 def _stamp_s(stamp):
     return stamp.sec + stamp.nanosec * 1e-9
@@ -345,17 +354,12 @@ def main(args=None):
     node = None
     try:
         node = VslamNode()
-        if node.get_parameter('events_executor').value:
-            from rclpy.experimental import EventsExecutor
-            executor = EventsExecutor()
-        else:
-            executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        executor.spin()
+        rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
         if node is not None:
+            print(f'vslam_node: {node.summary()}', flush=True)
             node.destroy_node()
         rclpy.try_shutdown()
 

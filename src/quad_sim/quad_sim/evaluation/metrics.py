@@ -79,6 +79,25 @@ def attitude_errors(est: Series, ref: Series, t_min=None, t_max=None):
     return t[inside], wrap_deg(e_est - e_ref)
 
 
+def align_world(est: Series, ref: Series, t_min=None):
+    """est with the constant world-frame rotation that best maps it onto ref removed.
+
+    An estimator whose world frame is rotated by a constant W (its initial alignment, e.g.
+    copied from a biased IMU) reports q_est = W ⊗ q_ref. W is the mean (chordal L2) of
+    q_est ⊗ q_ref⁻¹ over the samples — the attitude part of what evo's --align does; the
+    result shows the estimator's own error, without its initial-alignment error.
+    Returns (aligned Series, W as x y z w, W's angle [deg]).
+    """
+    sel = np.ones(len(est), bool) if t_min is None else est.t >= t_min
+    inside, q_ref = interpolate(ref, est.t[sel])
+    if not inside.any():
+        return est, np.array([0.0, 0.0, 0.0, 1.0]), 0.0
+    r_est = Rotation.from_quat(est.q[sel][inside])
+    w = (r_est * Rotation.from_quat(q_ref).inv()).mean()
+    aligned = Series(est.t, (w.inv() * Rotation.from_quat(est.q)).as_quat())
+    return aligned, w.as_quat(), float(np.degrees(w.magnitude()))
+
+
 def stats(err):
     """mean, std, rms of a 1-D error array (NaN when empty)."""
     err = np.asarray(err, float)

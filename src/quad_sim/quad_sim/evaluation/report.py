@@ -53,6 +53,12 @@ def evaluate(log, skip_s=1.0, settle_s=2.0):
         if log.truth is not None:
             _, err = metrics.attitude_errors(est, log.truth, t_min=t0 + skip_s)
             e['vs_truth'] = metrics.axis_stats(err)
+            # The same with the constant initial-alignment rotation removed: the estimator's
+            # own error (its world frame came from an IMU attitude with its own error).
+            aligned, _, angle = metrics.align_world(est, log.truth, t_min=t0 + skip_s)
+            _, err = metrics.attitude_errors(aligned, log.truth, t_min=t0 + skip_s)
+            e['vs_truth_aligned'] = metrics.axis_stats(err)
+            e['alignment_offset_deg'] = angle
         for other in names:
             if other != name:
                 _, err = metrics.attitude_errors(est, log.estimates[other], t_min=t0 + skip_s)
@@ -259,6 +265,7 @@ def markdown(reports):
     if hm and 'vslam' in hm['estimators'] and 'vs_dcm' in hm['estimators']['vslam']:
         vd = hm['estimators']['vslam']['vs_dcm']
         vt = hm['estimators']['vslam'].get('vs_truth', {})
+        va = hm['estimators']['vslam'].get('vs_truth_aligned', {})
         lat = hm['estimators']['vslam'].get('latency_ms', {}).get('median')
         rate = hm['estimators']['vslam'].get('rate_hz')
         lines += ['## Against the thesis (hand-moved experiment)', '',
@@ -269,6 +276,8 @@ def markdown(reports):
                   f'{_f(vd["roll"]["mean_deg"])} / {_f(vd["roll"]["std_deg"])} |',
                   '| V-SLAM vs ground truth rms roll / pitch / yaw [°] | not measurable | '
                   + ' / '.join(_f(vt.get(a, {}).get('rms_deg')) for a in AXES) + ' |',
+                  '| the same, initial alignment removed [°] | not measurable | '
+                  + ' / '.join(_f(va.get(a, {}).get('rms_deg')) for a in AXES) + ' |',
                   f'| latency | ≈ 1000 ms | {_f(lat)} ms (median) |',
                   f'| estimate rate | 10 Hz onboard | {_f(rate, "{:.1f}")} Hz |', '']
     return '\n'.join(lines)

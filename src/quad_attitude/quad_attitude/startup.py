@@ -1,0 +1,27 @@
+"""One-line start-up errors of the nodes: bad parameters and malformed parameter files.
+
+rclpy raises on an out-of-range or wrongly typed parameter when it is declared, and rcl
+fails rclpy.init() on a parameter file it cannot parse; the nodes print the line returned by
+``error_text`` (naming the parameter and the allowed range, or the file) and exit non-zero.
+"""
+import re
+
+from rclpy._rclpy_pybind11 import RCLError
+from rclpy.exceptions import ParameterException
+
+# Exceptions that mean "the configuration is wrong" while a node is being built.
+CONFIG_ERRORS = (ParameterException, ValueError, TypeError, RCLError)
+EXIT_CODE = 2
+
+
+def error_text(exc):
+    """A single line describing a configuration error."""
+    text = ' '.join(str(exc).split())
+    if isinstance(exc, ParameterException):
+        if 'Reason: ' in text:     # InvalidParameterValueException: '... Reason: R: name'
+            text = text.split('Reason: ', 1)[1].rsplit(': ', 1)[0]
+        return f'bad parameter: {text}; not started'
+    if isinstance(exc, RCLError):
+        text = re.sub(r',? at \S+:\d+', '', text)      # rcl's source locations
+        return f'cannot start: {text}'
+    return f'configuration error: {text}; not started'

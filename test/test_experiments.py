@@ -1,0 +1,83 @@
+"""Short versions of the thesis experiments, run by scripts/experiment.sh with the real graph.
+
+Each run is lockstep, so the asserted figures do not depend on machine load. Thresholds are
+looser than the full-length goals (the runs are short and start with the filters converging)
+but every one of them fails on a broken estimator or controller.
+"""
+import json
+import os
+import pathlib
+import subprocess
+
+from harness import _allocate_domain
+import pytest
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+
+
+def run_script(args, timeout):
+    dom, lock = _allocate_domain()
+    env = dict(os.environ, QUAD_DOMAIN_ID=str(dom), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    try:
+        res = subprocess.run(args, cwd=ROOT, env=env, capture_output=True, text=True,
+                             timeout=timeout, stdin=subprocess.DEVNULL)
+    finally:
+        lock.close()
+    assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
+    return res
+
+
+@pytest.fixture(scope='module')
+def runs(tmp_path_factory):
+    out = tmp_path_factory.mktemp('experiments')
+    run_script([str(ROOT / 'scripts' / 'experiment.sh'), 'hand_moved', '--out', str(out),
+                '--duration', '12'], timeout=600)
+    run_script([str(ROOT / 'scripts' / 'experiment.sh'), 'vision_hold', '--out', str(out),
+                '--duration', '24'], timeout=900)
+    return out
+
+
+def report(out):
+    return json.loads((out / 'report.json').read_text())['experiments']
+
+
+def test_hand_moved_estimates(runs):
+    rep = report(runs)['hand_moved']
+    v = rep['estimators']['vslam']
+    d = rep['estimators']['dcm']
+    for axis in ('roll', 'pitch'):
+        assert v['vs_truth'][axis]['rms_deg'] < 1.0, (axis, v['vs_truth'])
+        assert d['vs_truth'][axis]['rms_deg'] < 1.5, (axis, d['vs_truth'])
+    assert v['vs_truth']['yaw']['rms_deg'] < 2.0
+    assert v['tracking']['tracking_fraction'] > 0.95
+    assert v['tracking']['lost_frames'] <= 3
+    assert v['rate_hz'] > 55.0  # every 60 Hz frame processed (lockstep)
+    # The hand moves the vehicle by about ±10°: estimates that stood still would fail above.
+    assert (runs / 'plots' / 'hand_moved_attitude.png').stat().st_size > 10000
+    tum = (runs / 'tum' / 'hand_moved_vslam.tum').read_text().splitlines()
+    assert len(tum) == v['samples'] and len(tum[0].split()) == 8
+
+
+def test_vision_hold_control(runs):
+    rep = report(runs)['vision_hold']
+    c = rep['control']
+    assert c['vision_source_fraction'] > 0.8
+    for axis in ('roll', 'pitch'):
+        assert c['settled'][axis]['rms_deg'] < 1.5, (axis, c['settled'])
+    yaw_steps = [s for s in c['steps'] if s['axis'] == 'yaw']
+    assert yaw_steps, c['steps']
+    for s in yaw_steps:
+        assert s['final_error_deg'] < 3.0, s
+
+
+def test_replay_reproduces_estimates(runs):
+    run_script([str(ROOT / 'scripts' / 'replay.sh'), str(runs / 'hand_moved' / 'bag'),
+                '--out', str(runs)], timeout=600)
+    exps = report(runs)
+    live = exps['hand_moved']['estimators']
+    replay = exps['hand_moved_replay']['estimators']
+    for est, tol in (('vslam', 0.2), ('dcm', 0.1)):
+        for axis in ('roll', 'pitch', 'yaw'):
+            a = live[est]['vs_truth'][axis]['rms_deg']
+            b = replay[est]['vs_truth'][axis]['rms_deg']
+            assert abs(a - b) <= tol, (est, axis, a, b)

@@ -1,0 +1,183 @@
+"""Faults in the IMU and RC streams and a killed estimator, with the real executables.
+
+One lockstep flight on the gimbal rig (sim_node, camera off) with dcm_node and
+controller_node on the IMU attitude; sim_node's /imu/data_raw and /rc/in go through
+fixtures/fault_relay.py, which injects on a fixed stamp schedule (sim seconds):
+
+    6.000 - 6.006  gyro NaN                     7.500 - 8.000  IMU silent (0.5 s gap)
+    6.500 - 6.506  gyro 100 rad/s, accel 1000   9.000 - 10.000 RC silent (1 s)
+    7.000 - 7.006  a copy stamped 50 ms back    11.0 -         dcm_node SIGKILLed, restarted
+
+Each fault must be detected (log line, status topic), the graph must keep running and
+recover; the figures the asserts use are the ones docs/FAULTS.md reports.
+"""
+import os
+import sys
+import time
+
+from harness import RosGraph
+from nav_msgs.msg import Odometry
+import numpy as np
+import pytest
+from quad_interfaces.msg import ControllerStatus, MotorCommand
+from sensor_msgs.msg import Imu
+
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), 'fixtures'))
+from fault_common import (BEST_EFFORT, errors_vs_truth, first_after,  # noqa: E402, I100
+                          RELIABLE, start_relay, STATUS_QOS, t_of, truth_table,
+                          wait_sim_time)
+
+IMU_FAULTS = [{'kind': 'nan', 'from': 6.0, 'to': 6.006},
+              {'kind': 'spike', 'from': 6.5, 'to': 6.506},
+              {'kind': 'backwards', 'from': 7.0, 'to': 7.004},
+              {'kind': 'drop', 'from': 7.5, 'to': 8.0}]
+RC_LOST = (9.0, 10.0)
+KILL_AT = 11.0
+FAILSAFE_DISARM_S = 0.3
+
+
+@pytest.fixture(scope='module')
+def flight(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp('faults_attitude')
+    with RosGraph(tmp) as g:
+        gt = g.collect('/sim/ground_truth', Odometry, qos=RELIABLE)
+        est = g.collect('/imu/data', Imu, qos=BEST_EFFORT)
+        cmds = g.collect('/motors/command', MotorCommand, qos=RELIABLE)
+        status = g.collect('/controller/status', ControllerStatus, qos=STATUS_QOS)
+        relay = start_relay(g, [
+            {'type': 'imu', 'src': '/fault/imu_raw', 'dst': '/imu/data_raw',
+             'faults': IMU_FAULTS},
+            {'type': 'rc', 'src': '/fault/rc_in', 'dst': '/rc/in',
+             'faults': [{'kind': 'drop', 'from': RC_LOST[0], 'to': RC_LOST[1]}]}])
+        dcm = g.start('quad_attitude', 'dcm_node', params={'use_sim_time': True})
+        ctl = g.start('quad_attitude', 'controller_node', params={
+            'use_sim_time': True, 'attitude_source': 'imu',
+            'failsafe_disarm_s': FAILSAFE_DISARM_S})
+        sim = g.start('quad_sim', 'sim_node', params={
+            'time_mode': 'lockstep', 'rig': 'gimbal', 'camera_enabled': False, 'seed': 3,
+            'scenario_file': 'scenario_vision_hold.yaml', 'duration': 40.0,
+            'lockstep_timeout': 0.04, 'lockstep_resend': 0.0},
+            remap={'/imu/data_raw': '/fault/imu_raw', '/rc/in': '/fault/rc_in'})
+        assert wait_sim_time(gt, KILL_AT, timeout=150.0, proc=sim), sim.tail()
+        g.assert_running()
+        # SIGKILL the estimator mid-flight, restart it after ~1 s wall
+        g.kill(dcm)
+        t_kill = t_of(gt.msgs[-1])
+        n_before = len(est)
+        time.sleep(1.0)
+        t_restart = t_of(gt.msgs[-1])
+        wall_restart = time.monotonic()
+        dcm2 = g.start('quad_attitude', 'dcm_node', params={'use_sim_time': True},
+                       name='dcm_node_restarted')
+        assert est.wait_for(n_before + 400, timeout=60.0), dcm2.tail()
+        t_back = min(t_of(m) for m in est.msgs[n_before:])   # first estimate of dcm2
+        assert wait_sim_time(gt, t_back + 3.0, timeout=60.0, proc=sim)
+        g.assert_running(sim, ctl, relay, dcm2)
+        g.stop(sim)
+        logs = {'dcm': dcm.output(), 'dcm2': dcm2.output(), 'ctl': ctl.output(),
+                'sim': sim.output(), 'relay': relay.output()}
+    gt_t, gt_rpy = truth_table(gt.msgs)
+    return dict(gt_t=gt_t, gt_rpy=gt_rpy, est=list(est.msgs), cmds=list(cmds.msgs),
+                status=list(status.msgs), status_wall=list(status.times), logs=logs,
+                t_kill=t_kill, t_restart=t_restart, t_back=t_back, wall_restart=wall_restart)
+
+
+def _log_count(log, text):
+    return log.count(text)
+
+
+def test_imu_faults_detected_and_estimate_kept(flight):
+    dcm_log, ctl_log = flight['logs']['dcm'], flight['logs']['ctl']
+    # one clear line per fault kind in each consumer
+    for text in ('non-finite gyro', 'absurd gyro magnitude', 'backwards stamp'):
+        assert _log_count(dcm_log, text) == 1, (text, dcm_log)
+    for text in ('non-finite gyro', 'absurd gyro magnitude', 'stamp step -0.050 s'):
+        assert _log_count(ctl_log, text) == 1, (text, ctl_log)
+    # the 0.5 s gap is named by both (a gap is logged per episode, not once per run)
+    assert 'gap of 0.50' in dcm_log and 'gap of 0.50' in ctl_log, (dcm_log, ctl_log)
+    # no estimate for a bad sample; every stamp strictly increasing
+    est = [m for m in flight['est'] if t_of(m) < flight['t_kill']]
+    stamps = np.array([t_of(m) for m in est])
+    assert np.all(np.diff(stamps) > 0)
+    for f in IMU_FAULTS:
+        if f['kind'] in ('nan', 'spike'):
+            assert not np.any((stamps >= f['from']) & (stamps < f['to'])), f
+    # nothing published during the gap; output resumes with the first sample after it
+    in_gap = (stamps > 7.5) & (stamps < 8.0)
+    assert not in_gap.any()
+    assert stamps[stamps >= 8.0][0] == pytest.approx(8.0, abs=1e-6)
+    # single bad samples leave the estimate on the truth; after the 0.5 s gap (motion not
+    # integrated) the error grows by the motion in the gap and the drift correction pulls it
+    # back to the level before the faults within 2 s
+    t, err = errors_vs_truth(est, flight['gt_t'], flight['gt_rpy'])
+    before = err[(t > 4.0) & (t < 6.0), :2].max()
+    assert before < 1.0, before
+    assert err[(t >= 6.0) & (t < 7.5), :2].max() < before + 0.3
+    assert err[(t >= 8.0) & (t < 9.0), :2].max() < 3.0
+    assert err[(t >= 10.0) & (t < 11.0), :2].max() < before + 0.3
+    peak = err[(t >= 8.0) & (t < 9.0), :2].max()
+    back = next((x for x in t[t >= 8.0] if err[(t >= x) & (t < 11.0), :2].max() < before + 0.1),
+                None)
+    print(f'IMU faults: roll/pitch error before {before:.2f} deg, single bad samples '
+          f'{err[(t >= 6.0) & (t < 7.5), :2].max():.2f} deg, after the 0.5 s gap peak '
+          f'{peak:.2f} deg, back within 0.1 deg of before at +{(back or 99) - 8.0:.2f} s')
+    # every sample reaching the controller was answered (bad ones with the last command)
+    cmd_t = {round(t_of(m), 6) for m in flight['cmds']}
+    for f in IMU_FAULTS[:2]:
+        assert round(f['from'], 6) in cmd_t
+    # the vehicle stayed level (true attitude) while the IMU misbehaved
+    gt_w = (flight['gt_t'] > 5.5) & (flight['gt_t'] < 9.0)
+    assert np.abs(flight['gt_rpy'][gt_w, :2]).max() < 3.0
+
+
+def test_rc_lost_failsafe_and_recovery(flight):
+    st = [s for s in flight['status'] if 8.5 <= t_of(s) <= 11.0]
+    lost, back = RC_LOST
+    t_fs = first_after(st, lost, lambda s: s.rc_failsafe)
+    assert t_fs is not None, 'no rc_failsafe in /controller/status'
+    # detected rc_timeout (0.5 s) after the last RC message (50 Hz)
+    assert 0.45 <= t_fs - lost <= 0.65, t_fs
+    t_clear = first_after(st, t_fs, lambda s: not s.rc_failsafe)
+    assert t_clear is not None and t_clear - back < 0.1, t_clear
+    print(f'RC lost: failsafe {t_fs - lost:.3f} s after the last RC, cleared '
+          f'{t_clear - back:.3f} s after RC returned')
+    log = flight['logs']['ctl']
+    assert log.count('RC lost') == 1 and log.count('RC back: failsafe cleared') == 1, log
+    # during the failsafe: throttle capped at 1300 us (all rotors <= 1300 + attitude terms),
+    # then after failsafe_disarm_s the motors stop; control resumes when RC returns
+    cmds = [m for m in flight['cmds'] if t_fs <= t_of(m) < t_clear]
+    capped = [m for m in cmds if m.armed and t_of(m) < t_fs + FAILSAFE_DISARM_S - 0.01]
+    assert capped and max(int(np.mean(m.pwm_us)) for m in capped) <= 1302
+    stopped = [m for m in cmds if t_of(m) > t_fs + FAILSAFE_DISARM_S + 0.01]
+    assert stopped and all(not m.armed and list(m.pwm_us) == [1000] * 4 for m in stopped)
+    after = [m for m in flight['cmds'] if back + 0.1 <= t_of(m) < back + 1.0]
+    assert after and all(m.armed for m in after)
+    assert 1380 <= np.mean(after[-1].pwm_us) <= 1420       # hover throttle again
+    # the rig stayed level (failsafe reference is level)
+    w = (flight['gt_t'] > lost) & (flight['gt_t'] < back + 1.0)
+    assert np.abs(flight['gt_rpy'][w, :2]).max() < 3.0
+
+
+def test_dcm_killed_and_restarted(flight):
+    t_kill, t_back = flight['t_kill'], flight['t_back']
+    st = flight['status']
+    # without an attitude the controller stops the motors and says so
+    t_off = first_after(st, t_kill, lambda s: not s.armed)
+    assert t_off is not None and t_off - t_kill < 0.5
+    assert 'no recent attitude estimate: motors stopped' in flight['logs']['ctl']
+    # the restarted dcm_node initialises and the controller resumes with it
+    assert 'attitude initialised' in flight['logs']['dcm2']
+    # The controller resumes as soon as it has discovered the new publisher: in lockstep
+    # the sim runs faster than real time meanwhile, so the wall time is the figure here.
+    t_on = first_after(st, t_back, lambda s: s.armed)
+    assert t_on is not None and t_on - t_back < 5.0, (t_on, t_back)
+    wall_on = next(w for s, w in zip(st, flight['status_wall']) if t_of(s) == t_on)
+    print(f'dcm_node restart: first estimate {t_back - flight["t_kill"]:.2f} s sim after the '
+          f'kill; controller armed again {t_on - t_back:.2f} s sim / '
+          f'{wall_on - flight["wall_restart"]:.2f} s wall after the restart')
+    assert wall_on - flight['wall_restart'] < 15.0
+    t, err = errors_vs_truth([m for m in flight['est'] if t_of(m) >= t_back],
+                             flight['gt_t'], flight['gt_rpy'])
+    assert err[t > t_back + 1.0, :2].max() < 2.0
+    cmds = [m for m in flight['cmds'] if t_back + 0.5 <= t_of(m) < t_back + 3.0]
+    assert cmds and all(m.armed for m in cmds)
