@@ -6,3 +6,4 @@
   ros__parameters:
     use_sim_time: true
     align_on_start: true
+    align_delay: 1.0

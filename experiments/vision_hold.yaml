@@ -18,7 +18,8 @@
 /vslam_node:
   ros__parameters:
     use_sim_time: true
-    align_on_start: true         # the thesis's key press: start from the IMU attitude
+    align_on_start: true         # the thesis's key press: start from the IMU attitude,
+    align_delay: 1.0             # once the DCM has settled (the vehicle is still for 2 s)
 /controller_node:
   ros__parameters:
     use_sim_time: true

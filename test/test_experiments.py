@@ -45,10 +45,14 @@ def test_hand_moved_estimates(runs):
     rep = report(runs)['hand_moved']
     v = rep['estimators']['vslam']
     d = rep['estimators']['dcm']
-    for axis in ('roll', 'pitch'):
-        assert v['vs_truth'][axis]['rms_deg'] < 1.0, (axis, v['vs_truth'])
+    # The filter's own error (its initial alignment to the IMU removed): the goals.
+    for axis, goal in (('roll', 0.3), ('pitch', 0.3), ('yaw', 0.5)):
+        assert v['vs_truth_aligned'][axis]['rms_deg'] < goal, (axis, v['vs_truth_aligned'])
+    # Raw: V-SLAM inherits the DCM's attitude at alignment, whose tilt error is the
+    # accelerometer bias (0.8° in roll with this seed), so both stay within the IMU's error.
+    for axis in ('roll', 'pitch', 'yaw'):
+        assert v['vs_truth'][axis]['rms_deg'] < 1.5, (axis, v['vs_truth'])
         assert d['vs_truth'][axis]['rms_deg'] < 1.5, (axis, d['vs_truth'])
-    assert v['vs_truth']['yaw']['rms_deg'] < 2.0
     assert v['tracking']['tracking_fraction'] > 0.95
     assert v['tracking']['lost_frames'] <= 3
     assert v['rate_hz'] > 55.0  # every 60 Hz frame processed (lockstep)

@@ -27,6 +27,8 @@
       u_limit: 3.0
     attitude_source: rc          # 'rc' (channel 5 >= 1500 us = vision), 'imu' or 'vision'
     vision_timeout: 0.3          # [s] imu stamp - pose stamp above this: vision stale
+    vision_max_disagreement_deg: 15.0   # [deg] vision roll/pitch this far from the IMU: not used
+    vision_agree_s: 0.5          # [s] ... until it agrees again for this long
     rc_timeout: 0.5              # [s] no /rc/in for this long: failsafe
     attitude_timeout: 0.1        # [s] IMU attitude older than this: motors stopped
     failsafe_throttle_us: 1300.0 # [us] throttle limit during RC failsafe

@@ -11,7 +11,10 @@ One control step per /imu/data_raw sample; the MotorCommand carries that sample'
 
 Attitude source: parameter ``attitude_source`` = 'rc' (default: chosen by ch 5), 'imu' or
 'vision'. Exactly one is active. A vision pose older than ``vision_timeout`` (imu stamp - pose
-stamp) is stale: the IMU is used and the node says so once per episode.
+stamp) is stale: the IMU is used and the node says so once per episode. A vision roll or pitch
+more than ``vision_max_disagreement_deg`` from the IMU attitude (a diverged V-SLAM) is not
+used either, until it agrees again for ``vision_agree_s``; ControllerStatus then shows
+source_requested VISION, source_active IMU, vision_stale false.
 
 Times are message stamps. RC lost (no /rc/in for ``rc_timeout``): failsafe. The reference
 becomes level (roll = pitch = 0, yaw held), the throttle is limited to
@@ -116,6 +119,12 @@ class ControllerNode(Node):
             self.source_param = 'rc'
         self.vision_timeout = f('vision_timeout', 0.3, _desc(
             'vision pose older than this (imu stamp - pose stamp) is stale [s]', 0.0, 10.0)).value
+        self.vision_max_disagree = math.radians(f('vision_max_disagreement_deg', 15.0, _desc(
+            'vision roll or pitch further than this from the IMU attitude is not used; '
+            '0 = no check [deg]', 0.0, 180.0)).value)
+        self.vision_agree_s = f('vision_agree_s', 0.5, _desc(
+            'after a disagreement, vision is used again once it agrees for this long [s]',
+            0.0, 10.0)).value
         self.rc_timeout = f('rc_timeout', 0.5, _desc(
             'no /rc/in for this long (stamp time): failsafe [s]', 0.0, 10.0)).value
         self.attitude_timeout = f('attitude_timeout', 0.1, _desc(
@@ -146,6 +155,8 @@ class ControllerNode(Node):
         self.requested = IMU
         self.active = IMU
         self.vision_stale = False
+        self.vision_disagrees = False
+        self.vision_agree_since = None
         self.rc_failsafe = True
         self.last_stamp = None
         self._warned = set()
@@ -276,8 +287,38 @@ class ControllerNode(Node):
             elif not stale and self.vision_stale:
                 self.get_logger().info('vision pose fresh again: using the vision attitude')
         self.vision_stale = stale
-        self.active = VISION if req == VISION and not stale else IMU
+        bad = req == VISION and not stale and self._vision_disagrees(t)
+        self.active = VISION if req == VISION and not stale and not bad else IMU
         return self.att_vision if self.active == VISION else self.att_imu
+
+    def _vision_disagrees(self, t):
+        """True while the vision roll/pitch is implausible against the IMU (a diverged filter).
+
+        A disagreement starts when vision and IMU roll or pitch differ by more than
+        vision_max_disagreement_deg and ends when they agree for vision_agree_s (stamps).
+        """
+        imu = self.att_imu
+        if self.vision_max_disagree <= 0.0 or imu is None or \
+                t - imu[0] > max(self.attitude_timeout, self.vision_timeout):
+            return self.vision_disagrees
+        vis = self.att_vision[1]
+        diff = max(abs(math.remainder(vis[i] - imu[1][i], 2.0 * math.pi)) for i in (0, 1))
+        if diff > self.vision_max_disagree:
+            self.vision_agree_since = None
+            if not self.vision_disagrees:
+                self.vision_disagrees = True
+                self.get_logger().warning(
+                    f'vision attitude disagrees with the IMU by {math.degrees(diff):.1f} deg '
+                    f'(> {math.degrees(self.vision_max_disagree):.1f}): falling back to the '
+                    'IMU attitude')
+        elif self.vision_disagrees:
+            if self.vision_agree_since is None:
+                self.vision_agree_since = t
+            if t - self.vision_agree_since >= self.vision_agree_s:
+                self.vision_disagrees = False
+                self.get_logger().info('vision attitude agrees with the IMU again: using the '
+                                       'vision attitude')
+        return self.vision_disagrees
 
     def control(self, t, rates, dt):
         p = self.params

@@ -18,7 +18,7 @@ from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import qos_profile_sensor_data
+from rclpy.qos import qos_profile_sensor_data, QoSProfile
 from sensor_msgs.msg import Imu, MagneticField
 
 GAP_LOG_PERIOD = 5.0    # stamp seconds between two IMU gap warnings at most
@@ -88,8 +88,12 @@ class DcmNode(Node):
         self._warned = set()
         self._gap_logged = None     # (stamp, gap) of the last gap warning [s]
         self.pub = self.create_publisher(Imu, '/imu/data', qos_profile_sensor_data)
-        self.create_subscription(Imu, '/imu/data_raw', self.on_imu, qos_profile_sensor_data)
-        self.create_subscription(MagneticField, '/imu/mag', self.on_mag, qos_profile_sensor_data)
+        # Best effort like every sensor stream, but with room for 0.5 s of samples: the filter
+        # integrates every sample, so a callback delayed by a busy CPU must not lose any.
+        sensor_queue = QoSProfile(depth=100, reliability=qos_profile_sensor_data.reliability,
+                                  durability=qos_profile_sensor_data.durability)
+        self.create_subscription(Imu, '/imu/data_raw', self.on_imu, sensor_queue)
+        self.create_subscription(MagneticField, '/imu/mag', self.on_mag, sensor_queue)
 
     def warn_once(self, kind, text):
         if kind not in self._warned:

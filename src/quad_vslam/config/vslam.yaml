@@ -31,6 +31,18 @@
     nis_lost_frames: 4
     camera_mount_rpy_deg: [0.0, 0.0, 0.0]   # extra rotation of the forward-looking mount
     align_on_start: false
+    align_delay: 0.0          # [s] align this long after the first /imu/data (IMU settled)
     imu_max_age: 0.5          # [s]
     map_frame: map
     map_publish_every: 5
+    # beyond the thesis (defaults keep the thesis filter)
+    motion_model: constant_velocity   # or 'gyro': /imu/data_raw drives the attitude prediction
+    gyro_noise: 1.0e-3        # gyro white-noise density [rad/s/sqrt(Hz)]
+    gyro_bias_walk: 1.0e-4    # gyro bias random walk [rad/s^2/sqrt(Hz)]
+    gyro_init_bias_std: 0.01  # [rad/s]
+    latency_compensation: true  # gyro: frames applied at their capture stamp
+    imu_buffer_s: 1.0         # [s]
+    ransac: false             # 1-point RANSAC on the matches
+    ransac_threshold_px: 1.5  # [px]
+    coarse_to_fine: false     # half-resolution search first for large search boxes
+    pyramid_min_half: 16.0    # [px]

@@ -9,6 +9,7 @@ import sys
 import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 import rclpy
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
@@ -177,6 +178,10 @@ def main(args=None):
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RCLError:
+        # SIGINT can land between executor steps: the context is then already shut down
+        if rclpy.ok():
+            raise
     except (CalibrationError, SourceError) as e:
         print(f'camera_node: {e}', file=sys.stderr)
         code = 1

@@ -17,6 +17,11 @@ def wxyz_to_quat_msg(q, msg):
     return msg
 
 
+def vector3_to_array(v):
+    """geometry_msgs/Vector3 → (3,) array."""
+    return np.array([v.x, v.y, v.z], dtype=float)
+
+
 def xyzw_to_wxyz(q):
     return np.array([q[3], q[0], q[1], q[2]], dtype=float)
 

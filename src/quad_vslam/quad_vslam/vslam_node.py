@@ -12,6 +12,7 @@ import numpy as np
 from quad_interfaces.msg import VslamStatus
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 import rclpy
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
@@ -20,6 +21,7 @@ from std_srvs.srv import Trigger
 
 from . import conversions as conv
 from . import debug_draw
+from . import gyro_slam
 from . import quaternion as quat
 from . import slam
 
@@ -57,6 +59,26 @@ _FILTER_PARAMS = {
     'nis_lost_frames': (4, '... for this many frames in a row -> LOST', (1, 10000)),
 }
 
+# Options beyond the thesis (GyroConfig): name: (GyroConfig field, default, description, range)
+_GYRO_PARAMS = {
+    'gyro_noise': ('gyro_noise', 1.0e-3, 'gyro white-noise density in the filter '
+                   '[rad/s/sqrt(Hz)]', (1e-7, 1.0)),
+    'gyro_bias_walk': ('bias_walk', 1.0e-4, 'gyro bias random walk [rad/s^2/sqrt(Hz)]',
+                       (0.0, 1.0)),
+    'gyro_init_bias_std': ('init_bias_std', 0.01, 'initial gyro bias std [rad/s]', (0.0, 1.0)),
+    'latency_compensation': ('latency_compensation', True, 'gyro model: apply each frame at '
+                             'its capture stamp through the IMU buffer', None),
+    'imu_buffer_s': ('imu_buffer_s', 1.0, 'IMU history kept for late frames [s]',
+                     (0.05, 10.0)),
+    'ransac': ('ransac', False, '1-point RANSAC on the matches', None),
+    'ransac_threshold_px': ('ransac_threshold_px', 1.5, '1-point RANSAC inlier threshold [px]',
+                            (0.1, 50.0)),
+    'coarse_to_fine': ('coarse_to_fine', False, 'half-resolution search first when the '
+                       'search box is large', None),
+    'pyramid_min_half': ('pyramid_min_half', 16.0, 'search boxes larger than this go '
+                         'coarse-to-fine [px]', (2.0, 1000.0)),
+}
+
 
 def _descriptor(desc, rng):
     d = ParameterDescriptor(description=desc)
@@ -81,17 +103,37 @@ class VslamNode(Node):
                         'camera_optical mount [deg]'))
         self.declare_parameter('align_on_start', False, ParameterDescriptor(
             description='align the attitude to the first /imu/data orientation'))
+        self.declare_parameter('align_delay', 0.0, _descriptor(
+            'align_on_start: align at the first frame this long (stamp time) after the first '
+            '/imu/data, so the IMU estimate has settled [s]', (0.0, 1e6)))
         self.declare_parameter('imu_max_age', 0.5, _descriptor(
             'IMU attitude older than this (vs the image stamp) is not used [s]', (0.0, 1e6)))
         self.declare_parameter('map_frame', 'map', ParameterDescriptor(description='map frame'))
         self.declare_parameter('map_publish_every', 5, _descriptor(
             'publish /vslam/map every n processed frames', (1, 10000)))
+        self.declare_parameter('motion_model', 'constant_velocity', ParameterDescriptor(
+            description="'constant_velocity' (the thesis) or 'gyro' (attitude propagated with "
+                        'the bias-estimated /imu/data_raw gyro; /vslam/pose_fast at the IMU '
+                        'rate)'))
+        for name, (_, default, desc, rng) in _GYRO_PARAMS.items():
+            self.declare_parameter(name, default, _descriptor(desc, rng))
 
         self.cfg = self._make_config()
         self.map_frame = self.get_parameter('map_frame').value
         self.align_on_start = bool(self.get_parameter('align_on_start').value)
         self.imu_max_age = float(self.get_parameter('imu_max_age').value)
+        self.align_delay = float(self.get_parameter('align_delay').value)
+        self.first_imu_stamp = None
         self.map_every = int(self.get_parameter('map_publish_every').value)
+        self.motion_model = self.get_parameter('motion_model').value
+        if self.motion_model not in ('constant_velocity', 'gyro'):
+            raise ValueError(f"motion_model must be 'constant_velocity' or 'gyro', got "
+                             f'{self.motion_model!r}')
+        self.gcfg = gyro_slam.GyroConfig(**{
+            field: self.get_parameter(name).value
+            for name, (field, _, _, _) in _GYRO_PARAMS.items()})
+        self.last_imu_raw = None
+        self._deferred = None       # frame waiting for the gyro samples up to its stamp
 
         self.vslam = None
         self.cam_key = None
@@ -115,6 +157,15 @@ class VslamNode(Node):
         self.create_subscription(CameraInfo, '/camera/camera_info', self._on_info,
                                  qos_profile_sensor_data)
         self.create_subscription(Imu, '/imu/data', self._on_imu, qos_profile_sensor_data)
+        if self.motion_model == 'gyro':
+            # deep queue: samples wait while a frame is processed
+            raw_qos = QoSProfile(depth=100, reliability=qos_profile_sensor_data.reliability,
+                                 durability=qos_profile_sensor_data.durability,
+                                 history=qos_profile_sensor_data.history)
+            self.create_subscription(Imu, '/imu/data_raw', self._on_imu_raw, raw_qos)
+            self.pub_fast = self.create_publisher(
+                PoseStamped, '/vslam/pose_fast', QoSProfile(
+                    depth=10, reliability=qos_profile_sensor_data.reliability))
         rel = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self.pub_pose = self.create_publisher(PoseStamped, '/vslam/pose', rel)
         self.pub_pose_cov = self.create_publisher(PoseWithCovarianceStamped, '/vslam/pose_cov',
@@ -139,6 +190,13 @@ class VslamNode(Node):
         kw['q_body_cam'] = quat.mul(q_mount, slam.Q_BODY_CAM_FORWARD)
         return slam.VslamConfig(**kw)
 
+    def _make_filter(self, model):
+        if self.motion_model == 'gyro':
+            return gyro_slam.GyroVslam(model, self.cfg, self.gcfg)
+        if self.gcfg.ransac or self.gcfg.coarse_to_fine:
+            return gyro_slam.RobustVslam(model, self.cfg, self.gcfg)
+        return slam.Vslam(model, self.cfg)
+
     def _warn_once(self, key, text):
         if key not in self._warned:
             self._warned.add(key)
@@ -157,7 +215,7 @@ class VslamNode(Node):
         first = self.vslam is None
         self.cam_key = key
         self.camera_info = msg
-        self.vslam = slam.Vslam(model, self.cfg)
+        self.vslam = self._make_filter(model)
         self.last_stamp = None
         if not first:
             self.resets += 1
@@ -165,7 +223,7 @@ class VslamNode(Node):
         else:
             self.get_logger().info(f'camera {msg.width}x{msg.height} '
                                    f'({msg.distortion_model or "no distortion"})')
-        if self.imu_q is not None and self.align_on_start:
+        if self.imu_q is not None and self.align_on_start and self.align_delay <= 0.0:
             self.vslam.reset(self.imu_q)
             self.aligned = True
         pending, self._pending = self._pending, None
@@ -183,10 +241,45 @@ class VslamNode(Node):
             return
         self.imu_q = q / n
         self.imu_stamp = _stamp_s(msg.header.stamp)
-        if self.align_on_start and not self.aligned and self.vslam is not None:
-            self.vslam.align(self.imu_q)
-            self.aligned = True
-            self.get_logger().info('attitude aligned to /imu/data')
+        if self.first_imu_stamp is None:
+            self.first_imu_stamp = self.imu_stamp
+        if (self.align_on_start and not self.aligned and self.vslam is not None
+                and self.align_delay <= 0.0):
+            self._align_on_start()
+
+    def _on_imu_raw(self, msg):
+        if self.vslam is None:
+            return
+        t = _stamp_s(msg.header.stamp)
+        if self.last_imu_raw is not None and t == self.last_imu_raw:
+            return                      # a re-published sample
+        w = conv.vector3_to_array(msg.angular_velocity)
+        try:
+            fp = self.vslam.add_imu(t, w)
+        except ValueError as e:
+            self._warn_once(('imu_raw', str(e)[:30]), f'/imu/data_raw sample dropped: {e}')
+            return
+        self.last_imu_raw = t
+        if self._deferred is not None and t >= self._deferred[2]:
+            deferred, self._deferred = self._deferred, None
+            self._process(*deferred)
+            fp = self.vslam.fast_pose()
+        pose = PoseStamped()
+        pose.header.stamp = msg.header.stamp
+        pose.header.frame_id = self.map_frame
+        conv.fill_pose(fp, pose.pose)
+        try:
+            self.pub_fast.publish(pose)
+        except Exception:
+            if rclpy.ok():
+                raise
+
+    def _align_on_start(self):
+        self.vslam.align(self.imu_q)
+        self.aligned = True
+        rpy = conv.rpy_deg(self.imu_q)
+        self.get_logger().info(f'attitude aligned to /imu/data: roll {rpy[0]:.2f} pitch '
+                               f'{rpy[1]:.2f} yaw {rpy[2]:.2f} deg')
 
     def _imu_attitude(self, t_img=None):
         if self.imu_q is None:
@@ -240,6 +333,20 @@ class VslamNode(Node):
             return
         self._count_dropped(t, info)
         self.last_stamp = t
+        if self.motion_model == 'gyro':
+            if self._deferred is not None:       # the IMU is late: do not wait any longer
+                self._process(*self._deferred)
+                self._deferred = None
+            if self.last_imu_raw is None:
+                self._warn_once('no_raw', 'motion_model gyro but no /imu/data_raw yet: the '
+                                          'attitude is predicted without rotation')
+            elif t > self.last_imu_raw:
+                # the gyro samples up to the capture time are still on their way
+                self._deferred = (msg, img, t, t_wall0)
+                return
+        self._process(msg, img, t, t_wall0)
+
+    def _process(self, msg, img, t, t_wall0):
         want_debug = self.pub_debug.get_subscription_count() > 0
         try:
             res = self.vslam.feed_frame(t, img, debug=want_debug)
@@ -251,6 +358,14 @@ class VslamNode(Node):
             self.vslam.reset(self._imu_attitude(t))
             return
         self.frames += 1
+        if (self.align_on_start and not self.aligned and self.align_delay > 0.0
+                and self.first_imu_stamp is not None
+                and t >= self.first_imu_stamp + self.align_delay
+                and abs(t - self.imu_stamp) <= 0.02):
+            # The IMU attitude of (nearly) this frame's time: the filter's attitude is the
+            # frame's, so the alignment is consistent even while the vehicle moves.
+            self._align_on_start()
+            res.q_map_body = self.vslam.attitude()
         if res.state == slam.LOST:
             reason = getattr(self.vslam, 'lost_reason', '')
             imu = self._imu_attitude(t)
@@ -357,6 +472,10 @@ def main(args=None):
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RCLError:
+        # SIGINT can land between executor steps: the context is then already shut down
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             print(f'vslam_node: {node.summary()}', flush=True)

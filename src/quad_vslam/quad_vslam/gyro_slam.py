@@ -1,0 +1,339 @@
+"""Gyro-aided, multi-rate V-SLAM with latency compensation and 1-point RANSAC.
+
+Options on top of the thesis's filter (`slam.Vslam`), which is reused for everything but the
+prediction, the search and the outlier handling:
+
+- Gyro-aided prediction (`gyro_motion`): between frames the camera attitude is propagated with
+  the bias-corrected gyro at the IMU rate instead of the constant-velocity guess; the gyro
+  bias (camera axes) occupies the ω slots of the state, so the state size is unchanged.
+- Multi-rate output: `add_imu` propagates a copy of the camera state (attitude and its 13×13
+  covariance block) to every IMU sample and returns the current base_link attitude.
+- Latency compensation: the full filter is kept at the time of the last applied frame; a
+  frame stamped t_f (capture time) is applied at t_f — the filter is propagated there
+  through the buffered IMU samples, updated, and the output state is re-propagated through
+  the buffered samples up to the newest one. Without it (`latency_compensation=False`) a
+  frame is applied at the newest IMU time, i.e. as if it had been captured on arrival.
+- 1-point RANSAC (`ransac`) on the matches before the EKF update, with rescue of
+  high-innovation inliers.
+- Coarse-to-fine search (`pyramid`) when the search ellipse is large; patches are warped by
+  the predicted rotation as in the thesis filter (`patch_warp`).
+
+Gyro samples are body (FLU, base_link) rates [rad/s]; the camera-to-body mounting is the
+filter's q_body_cam. The accelerometer is not used.
+"""
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import gyro_motion as gm
+from . import pyramid
+from . import quaternion as quat
+from . import ransac
+from . import slam
+
+
+@dataclass
+class GyroConfig:
+    gyro_noise: float = 1.0e-3      # gyro white-noise density in the filter [rad/s/√Hz]
+    bias_walk: float = 1.0e-4       # gyro bias random walk [rad/s²/√Hz]
+    init_bias_std: float = 0.01     # initial gyro bias std per axis [rad/s]
+    latency_compensation: bool = True   # apply frames at their capture time
+    imu_buffer_s: float = 1.0       # IMU history kept for late frames [s]
+    ransac: bool = True             # 1-point RANSAC on the matches
+    ransac_threshold_px: float = 1.5    # low-innovation inlier threshold [px]
+    ransac_max_hypotheses: int = 30     # [count]
+    ransac_min_matches: int = 4     # fewer matches: plain update [count]
+    ransac_min_consensus: float = 0.5   # smaller consensus (fraction of matches): plain update
+    coarse_to_fine: bool = True     # half-resolution search first for large ellipses
+    pyramid_min_half: float = 16.0  # search boxes larger than this go coarse-to-fine [px]
+    seed: int = 0                   # RANSAC sampling seed
+
+
+@dataclass
+class FastPose:
+    t: float                        # sample time [s]
+    q_map_body: np.ndarray          # base_link attitude in map, w-first [-]
+    omega_body: np.ndarray          # bias-corrected body rate [rad/s]
+    cov_att: np.ndarray             # small-angle attitude covariance (map frame) [rad²]
+    bias_body: np.ndarray           # gyro bias estimate, body axes [rad/s]
+    p_map: np.ndarray               # base_link (camera) position in map [filter units]
+
+
+class RobustMatching:
+    """1-point RANSAC and coarse-to-fine search, for any filter built on slam.Vslam.
+
+    Needs `self.gcfg` (GyroConfig) and calls `_init_robust()` in the constructor;
+    `_finish_robust(res)` after the base feed_frame books RANSAC outliers as failed searches.
+    """
+
+    def _init_robust(self):
+        self.rng = np.random.default_rng(self.gcfg.seed)
+        self.inlier_ratio = 0.5
+        self.ransac_rejected = 0
+        self.ransac_rescued = 0
+        self.coarse_searches = 0
+        self.ransac_no_consensus = 0
+        self._rejected = []
+
+    def _finish_robust(self, res):
+        if self._rejected:
+            # RANSAC outliers count as failed searches for the map management
+            ids = {id(f) for f in self._rejected}
+            for f in self.feats:
+                if id(f) in ids:
+                    f.matches -= 1
+                    f.score += self.cfg.fail_score
+                    f.fails_in_row += 1
+            res.features_matched -= len(self._rejected)
+        self._rejected = []
+        return res
+
+    def _search(self, image):
+        if not self.gcfg.coarse_to_fine:
+            return super()._search(image)
+        c = self.cfg
+        if not self.feats:
+            return super()._search(image)
+        uv, valid, Hc, Hf = self._predict_all()
+        m = c.patch_half
+        valid &= ((uv[:, 0] >= m) & (uv[:, 0] <= self.camera.width - 1 - m)
+                  & (uv[:, 1] >= m) & (uv[:, 1] <= self.camera.height - 1 - m))
+        idx = np.flatnonzero(valid)
+        vis = [self.feats[i] for i in idx]
+        uvp = uv[idx]
+        Hc = Hc[idx]
+        Hf = [Hf[i] for i in idx]
+        k = len(vis)
+        S = self._innovation_cov(vis, Hc, Hf) if k else np.zeros((0, 2, 2))
+        ok = np.zeros(k, dtype=bool)
+        uvm = np.full((k, 2), np.nan)
+        nis = np.zeros(k)
+        if k:
+            templates = self._templates(vis)
+            Sinv = np.linalg.inv(S)
+            ps = pyramid.PyramidSearch(image, c.chi2_search, c.ncc_min, c.max_search_half,
+                                       self.gcfg.pyramid_min_half)
+            for j in range(k):
+                mt = ps.search(templates[j], uvp[j], S[j])
+                if mt is None:
+                    continue
+                nu = mt.uv - uvp[j]
+                d2 = float(nu @ Sinv[j] @ nu)
+                if d2 <= c.chi2_gate:
+                    ok[j] = True
+                    uvm[j] = mt.uv
+                    nis[j] = d2
+            self.coarse_searches += ps.coarse_searches
+        return vis, uvp, S, Hc, Hf, ok, uvm, nis
+
+    def _update(self, feats, z, h, Hc, Hf):
+        g = self.gcfg
+        m = len(feats)
+        if not g.ransac or m < g.ransac_min_matches:
+            return super()._update(feats, z, h, Hc, Hf)
+        n = self.x.size
+        H = np.zeros((2 * m, n))
+        for j, f in enumerate(feats):
+            H[2 * j:2 * j + 2, :7] = Hc[j, :, :7]
+            H[2 * j:2 * j + 2, f.offset:f.offset + f.dim] = Hf[j]
+        nu = (z - h).ravel()
+        PHt = self.P @ H.T
+        S = H @ PHt
+        S[np.diag_indices_from(S)] += self.cfg.pixel_var
+        sel = ransac.select(nu, H, PHt, S, g.ransac_threshold_px, g.ransac_max_hypotheses,
+                            self.rng)
+        inl = sel.inliers
+        n_in = int(np.count_nonzero(inl))
+        self.inlier_ratio = 0.9 * self.inlier_ratio + 0.1 * n_in / m
+        if n_in < g.ransac_min_consensus * m:
+            self.ransac_no_consensus += 1
+            return super()._update(feats, z, h, Hc, Hf)
+        ii = np.flatnonzero(inl)
+        super()._update([feats[i] for i in ii], z[ii], h[ii], Hc[ii], [Hf[i] for i in ii])
+        # rescue: the high-innovation matches against the updated state, χ² gate
+        rest = np.flatnonzero(~inl)
+        if not len(rest):
+            return
+        uv_all, valid, Hc_all, Hf_all = self._predict_all()
+        pos = {id(f): k for k, f in enumerate(self.feats)}
+        fr = [feats[i] for i in rest]
+        kk = [pos[id(f)] for f in fr]
+        Hc_r = Hc_all[kk]
+        Hf_r = [Hf_all[k] for k in kk]
+        S_r = self._innovation_cov(fr, Hc_r, Hf_r)
+        nu_r = z[rest] - uv_all[kk]
+        d2 = np.einsum('ki,kij,kj->k', nu_r, np.linalg.inv(S_r), nu_r)
+        good = valid[kk] & (d2 <= self.cfg.chi2_gate)
+        for j, f in enumerate(fr):
+            if not good[j]:
+                self._rejected.append(f)
+        self.ransac_rejected += int(np.count_nonzero(~good))
+        gi = np.flatnonzero(good)
+        if len(gi):
+            self.ransac_rescued += len(gi)
+            super()._update([fr[i] for i in gi], z[rest][gi], uv_all[kk][gi], Hc_r[gi],
+                            [Hf_r[i] for i in gi])
+
+
+class GyroVslam(RobustMatching, slam.Vslam):
+    """`add_imu(t, gyro)` per IMU sample, `feed_frame(t_capture, image)` per frame."""
+
+    def __init__(self, camera, config=None, gyro_config=None):
+        self.gcfg = gyro_config or GyroConfig()
+        self.imu_t = deque()
+        self.imu_w = deque()
+        self.t_filter = None        # time of the full filter state [s]
+        self._fast = None           # (t, x_c, P_cc) of the output state
+        self._bias_keep = None
+        self.frames_late_dropped = 0
+        self._init_robust()
+        super().__init__(camera, config)
+        self.R_cam_body = quat.to_rotation(self.q_body_cam).T
+
+    # -- operations ------------------------------------------------------------------------
+    def reset(self, q_map_body=None):
+        """As the thesis filter; the gyro bias estimate and its variance survive a reset.
+
+        Without q_map_body the attitude of the filter time is kept; a given q_map_body (e.g.
+        the IMU attitude) is taken as the attitude at the newest IMU sample.
+        """
+        if hasattr(self, 'x') and self.x.size >= gm.CAM_DIM and np.all(np.isfinite(self.x)) \
+                and np.all(np.isfinite(self.P[gm.B_SL, gm.B_SL])):
+            self._bias_keep = (self.x[gm.B_SL].copy(), self.P[gm.B_SL, gm.B_SL].copy())
+        super().reset(q_map_body)
+        if self._bias_keep is not None:
+            self.x[gm.B_SL] = self._bias_keep[0]
+            self.P[gm.B_SL, gm.B_SL] = self._bias_keep[1]
+        else:
+            self.x[gm.B_SL] = 0.0
+            self.P[gm.B_SL, gm.B_SL] = np.eye(3) * self.gcfg.init_bias_std ** 2
+        if q_map_body is not None and self.imu_t:
+            self.t_filter = self.imu_t[-1]
+        self._fast = None
+        if self.imu_t:
+            self._refresh_fast()
+
+    def align(self, q_map_body):
+        """Make the current (newest IMU time) base_link attitude equal q_map_body."""
+        q_map_body = quat.normalize(q_map_body)
+        q_cam = self._fast[1][3:7] if self._fast is not None else self.x[3:7]
+        self.q_map_W = quat.mul(quat.mul(q_map_body, self.q_body_cam), quat.conj(q_cam))
+
+    def gyro_bias_body(self):
+        return self.R_cam_body.T @ self.x[gm.B_SL]
+
+    # -- IMU -------------------------------------------------------------------------------
+    def add_imu(self, t, gyro):
+        """Add one gyro sample (body axes, [rad/s]) taken at t [s]; returns the FastPose at t.
+
+        Raises ValueError for non-finite or wrongly sized samples and for stamps that do not
+        increase (the filter is left untouched).
+        """
+        w = np.asarray(gyro, dtype=float).ravel()
+        if w.size != 3 or not np.all(np.isfinite(w)) or not np.isfinite(t):
+            raise ValueError('gyro sample needs 3 finite values and a finite time')
+        if self.imu_t and not t > self.imu_t[-1]:
+            raise ValueError(f'IMU time {t} is not after the previous one {self.imu_t[-1]}')
+        w_cam = self.R_cam_body @ w
+        self.imu_t.append(float(t))
+        self.imu_w.append(w_cam)
+        # keep a buffer reaching back beyond the filter time
+        while len(self.imu_t) > 2 and self.imu_t[1] < min(
+                t - self.gcfg.imu_buffer_s,
+                self.t_filter if self.t_filter is not None else t):
+            self.imu_t.popleft()
+            self.imu_w.popleft()
+        if self.t_filter is None:
+            self.t_filter = float(t)
+        if self._fast is None:
+            self._refresh_fast()
+        elif t > self._fast[0]:
+            tf, xc, Pcc = self._fast
+            segs = gm.segments_between(list(self.imu_t)[-2:], list(self.imu_w)[-2:], tf, t)
+            xc, Pcc, _ = self._propagate(xc, Pcc, segs)
+            self._fast = (float(t), xc, Pcc)
+        return self.fast_pose()
+
+    def fast_pose(self):
+        """FastPose of the output state (None before the first IMU sample)."""
+        if self._fast is None:
+            return None
+        t, xc, Pcc = self._fast
+        q = self._attitude_of(xc)
+        Rm = quat.to_rotation(self.q_map_W)
+        Jq = 2.0 * quat.right_matrix(quat.conj(xc[3:7]))[1:]
+        C = Rm @ Jq @ Pcc[3:7, 3:7] @ Jq.T @ Rm.T
+        b = self.R_cam_body.T @ xc[gm.B_SL]
+        w_body = self.R_cam_body.T @ self.imu_w[-1] - b if self.imu_w else -b
+        return FastPose(t, q, w_body, 0.5 * (C + C.T), b, Rm @ xc[0:3])
+
+    # -- frames ----------------------------------------------------------------------------
+    def feed_frame(self, t, image, debug=False):
+        """Process one mono8 image captured at t [s] (see the module docstring).
+
+        The FrameResult describes the filter at the time the frame was applied (its capture
+        time with latency compensation); `fast_pose()` is the attitude at the newest IMU
+        sample.
+        """
+        if image.ndim != 2 or image.dtype != np.uint8:
+            raise ValueError('feed_frame needs a mono8 (2-D uint8) image')
+        if image.shape != (self.camera.height, self.camera.width):
+            raise ValueError(f'image size {image.shape[1]}x{image.shape[0]} does not match the '
+                             f'camera model {self.camera.width}x{self.camera.height}')
+        t_apply = float(t)
+        if not self.gcfg.latency_compensation and self.imu_t:
+            t_apply = max(t_apply, self.imu_t[-1])
+        if self.t_filter is not None and not t_apply > self.t_filter:
+            if self.status == slam.INITIALIZING and not self.feats:
+                self.t_filter = t_apply - 1e-9     # nothing to lose before the first frame
+            else:
+                self.frames_late_dropped += 1
+                raise ValueError(f'frame time {t_apply} is not after the filter time '
+                                 f'{self.t_filter}')
+        if self.t_filter is not None:
+            segs = self._segments(self.t_filter, t_apply)
+            gm.predict(self.x, self.P, segs, self.cfg.sigma_a, self.gcfg.gyro_noise,
+                       self.gcfg.bias_walk, self.cfg.noise_dt_ref)
+        self.t_prev = None               # the base class must not predict again
+        self._rejected = []
+        res = self._finish_robust(super().feed_frame(t_apply, image, debug))
+        self.t_prev = t_apply
+        self.t_filter = t_apply
+        self._refresh_fast()
+        return res
+
+    # -- internals -------------------------------------------------------------------------
+    def _attitude_of(self, xc):
+        q_map_cam = quat.mul(self.q_map_W, xc[3:7])
+        return quat.normalize(quat.mul(q_map_cam, quat.conj(self.q_body_cam)))
+
+    def _segments(self, ta, tb):
+        return gm.segments_between(self.imu_t, self.imu_w, ta, tb)
+
+    def _propagate(self, xc, Pcc, segs):
+        return gm.propagate_camera(xc, Pcc, segs, self.cfg.sigma_a, self.gcfg.gyro_noise,
+                                   self.gcfg.bias_walk, self.cfg.noise_dt_ref)
+
+    def _refresh_fast(self):
+        """Output state = filter state propagated from t_filter to the newest IMU sample."""
+        xc = self.x[:gm.CAM_DIM].copy()
+        Pcc = self.P[:gm.CAM_DIM, :gm.CAM_DIM].copy()
+        t = self.t_filter
+        if self.imu_t and t is not None and self.imu_t[-1] > t:
+            xc, Pcc, _ = self._propagate(xc, Pcc, self._segments(t, self.imu_t[-1]))
+            t = self.imu_t[-1]
+        self._fast = (t if t is not None else 0.0, xc, Pcc)
+
+
+class RobustVslam(RobustMatching, slam.Vslam):
+    """The thesis filter (constant-velocity model) with 1-point RANSAC and coarse-to-fine search."""
+
+    def __init__(self, camera, config=None, gyro_config=None):
+        self.gcfg = gyro_config or GyroConfig()
+        self._init_robust()
+        super().__init__(camera, config)
+
+    def feed_frame(self, t, image, debug=False):
+        self._rejected = []
+        return self._finish_robust(super().feed_frame(t, image, debug))

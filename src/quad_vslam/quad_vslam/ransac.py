@@ -1,0 +1,108 @@
+"""1-point RANSAC for EKF matches (Civera, Grasa, Davison & Montiel 2010).
+
+The EKF prior already constrains the camera motion tightly, so a single match is enough to
+form a hypothesis: the state is updated with that match alone (partial EKF update
+Δx_i = K_i ν_i, K_i = P H_iᵀ S_i⁻¹), the other matches' innovations are predicted after that
+update (to first order, ν_j − H_j Δx_i) and matches closer than `threshold_px` count as
+low-innovation inliers. The hypothesis with most inliers wins; the filter is then updated
+with its inliers, and the remaining matches are re-tested against the updated state with
+the usual χ² gate (rescue of high-innovation inliers). With the few matches of an EKF
+frame every match is tried as a hypothesis; a consensus smaller than `min_consensus` of
+the matches is not trusted (the caller then keeps the gated matches as they are).
+
+Also: an outlier injector for tests and benchmarks, which replaces a fraction of the
+matcher's results by wrong peaks as far from the prediction as the innovation gate lets
+through (all shifted the same way within a frame, as repeated texture or a moving object
+would), so that the gate alone cannot reject them.
+"""
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+
+@dataclass
+class RansacResult:
+    inliers: np.ndarray      # low-innovation inliers of the best hypothesis (m,) [bool]
+    hypotheses: int          # hypotheses tried [count]
+    best: int                # index of the winning match, -1 if none
+
+
+def select(nu, H, PHt, S, threshold_px, max_hyp, rng):
+    """Best 1-point hypothesis over m matches (every match is tried, up to max_hyp at random).
+
+    nu (2m) innovations, H (2m×n), PHt = P Hᵀ (n×2m), S = H P Hᵀ + R (2m×2m). Hypotheses are
+    ranked by the MSAC cost Σ min(|ν_j − H_j Δx_i|², threshold²), which breaks ties between
+    equally large consensus sets by how well they fit.
+    """
+    m = nu.size // 2
+    order = rng.permutation(m)[:max(1, min(max_hyp, m))]
+    best_in = np.zeros(m, dtype=bool)
+    best_cost, best_i = np.inf, -1
+    thr2 = threshold_px * threshold_px
+    for i in order:
+        sl = slice(2 * i, 2 * i + 2)
+        try:
+            Ki = np.linalg.solve(S[sl, sl], PHt[:, sl].T).T        # n × 2
+        except np.linalg.LinAlgError:
+            continue
+        dx = Ki @ nu[sl]
+        res = (nu - H @ dx).reshape(m, 2)
+        r2 = np.einsum('ij,ij->i', res, res)
+        cost = float(np.minimum(r2, thr2).sum())
+        if cost < best_cost:
+            best_cost, best_i, best_in = cost, int(i), r2 <= thr2
+    return RansacResult(best_in, len(order), best_i)
+
+
+class OutlierInjector:
+    """Wraps a filter's `_search` so that a fraction of the matches become gate-passing outliers.
+
+    Per frame one direction is drawn; each corrupted match is moved from the prediction along
+    it to a Mahalanobis distance drawn in [0.6, 0.95]·√χ²_gate (inside the gate), at least
+    `min_px` from the true match.
+    """
+
+    def __init__(self, vslam, fraction=0.2, seed=0, min_px=3.0):
+        self.v = vslam
+        self.fraction = fraction
+        self.rng = np.random.default_rng(seed)
+        self.min_px = min_px
+        self.injected = 0
+        self.passed = 0             # injected outliers inside the innovation gate
+        self.total = 0
+        self._inner = vslam._search
+        vslam._search = self._search
+        vslam.injected_fids = set()
+
+    def _search(self, image):
+        out = self._inner(image)
+        vis, uvp, S, Hc, Hf, ok, uvm, nis = out
+        self.v.injected_fids = set()
+        idx = np.flatnonzero(ok)
+        self.total += len(idx)
+        if not len(idx):
+            return out
+        a = self.rng.uniform(0.0, 2.0 * np.pi)
+        d = np.array([np.cos(a), np.sin(a)])
+        gate = self.v.cfg.chi2_gate
+        for j in idx:
+            if self.rng.random() >= self.fraction:
+                continue
+            Sinv = np.linalg.inv(S[j])
+            md = self.rng.uniform(0.6, 0.95) * math.sqrt(gate)
+            s = md / math.sqrt(float(d @ Sinv @ d))      # px along d at that distance
+            s = max(s, self.min_px + float(np.linalg.norm(uvm[j] - uvp[j])))
+            uvm[j] = uvp[j] + s * d
+            nu = uvm[j] - uvp[j]
+            d2 = float(nu @ Sinv @ nu)
+            if d2 > gate:                                 # the gate would catch it
+                ok[j] = False
+                uvm[j] = np.nan
+                nis[j] = 0.0
+            else:
+                nis[j] = d2
+                self.passed += 1
+            self.injected += 1
+            self.v.injected_fids.add(vis[j].fid)
+        return vis, uvp, S, Hc, Hf, ok, uvm, nis
