@@ -95,6 +95,24 @@ def split_loss(stamps, rate, duration):
     return start, mid, end
 
 
+def disarm_blips(bag, after_s):
+    """Armed -> disarmed transitions of /motors/command after after_s (RC throttle is high
+    all flight, so each one is a stale-attitude stop of the motors)."""
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import get_types_from_msg, get_typestore, Stores
+    store = get_typestore(Stores.ROS2_JAZZY)
+    msg = ROOT / 'src' / 'quad_interfaces' / 'msg' / 'MotorCommand.msg'
+    store.register(get_types_from_msg(msg.read_text(), 'quad_interfaces/msg/MotorCommand'))
+    rows = []
+    with Reader(bag) as r:
+        conns = [c for c in r.connections if c.topic == '/motors/command']
+        for conn, _, data in r.messages(connections=conns):
+            m = store.deserialize_cdr(data, conn.msgtype)
+            rows.append((m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 - T0, m.armed))
+    rows.sort()
+    return sum(1 for a, b in zip(rows, rows[1:]) if a[1] and not b[1] and b[0] > after_s)
+
+
 def evaluate(bag, out, skip):
     exe = resolve_executable('quad_sim', 'evaluate')
     res = subprocess.run([exe, str(bag), '--out', str(out), '--no-plots', '--skip', str(skip),
@@ -192,6 +210,9 @@ def main(argv=None):
         sim = procs['sim_node']
         while sim.poll() is None:
             time.sleep(0.5)
+            if not g.context.ok():      # Ctrl-C: rclpy's handler shut the context down
+                print('soak: interrupted', flush=True)
+                break
             if len(gt) > 2000:
                 gt.clear()      # only the newest stamp is needed
             for n, pr in procs.items():
@@ -240,6 +261,7 @@ def main(argv=None):
     for topic, (n, stamps) in counts.items():
         loss.setdefault(topic, {'messages': n, 'distinct_stamps': len(stamps)})
     result['topics'] = loss
+    result['disarm_blips'] = disarm_blips(bag, 6.0)
     result['bag_mb'] = round(sum(f.stat().st_size for f in bag.iterdir()) / 1e6, 1)
     whole = evaluate(bag, out / 'eval', 1.0)
     end = evaluate(bag, out / 'eval_end', max(1.0, duration - 60.0))
@@ -269,7 +291,8 @@ def main(argv=None):
                   f'{v["lost_at_start"]:>9} {v["lost_in_flight"]:>10} {v["lost_at_end"]:>7}')
         else:
             print(f'{topic:<22} {"-":>9} {v["messages"]:>9}')
-    print(f'\nbag: {result["bag_mb"]} MB')
+    print(f'\nbag: {result["bag_mb"]} MB; motors stopped for a stale attitude (armed -> '
+          f'disarmed after spin-up): {result["disarm_blips"]} times')
     print(f'\n{"figure":<38} {"whole":>8} {"last min":>9} {"limit":>7}  ok')
     for k in result['eval_whole'] if isinstance(result['eval_whole'], dict) else []:
         a = result['eval_whole'].get(k)

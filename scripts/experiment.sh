@@ -45,7 +45,13 @@ export ROS_LOG_DIR="$RUN/logs/ros"
 PARAMS="$ROOT/experiments/$NAME.yaml"
 read -r -a NODES < "$ROOT/experiments/$NAME.nodes"
 
-SIM_ARGS=(--params-file "$PARAMS")
+# The sim starts only when the recorder and every IMU consumer listen: the bag then holds
+# every sample the estimators saw (what makes replays reproduce the live run).
+SUBS=1
+for node in "${NODES[@]}"; do
+  case "$node" in dcm|controller) SUBS=$(( SUBS + 1 )) ;; esac
+done
+SIM_ARGS=(--params-file "$PARAMS" -p "start_subscribers:=$SUBS")
 # Floats for the double parameters even when given as "30".
 [ -n "$DURATION" ] && SIM_ARGS+=(-p "duration:=$(python -c "print(float('$DURATION'))")")
 [ -n "$SEED" ] && SIM_ARGS+=(-p "seed:=$SEED")

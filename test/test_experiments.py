@@ -80,7 +80,10 @@ def test_replay_reproduces_estimates(runs):
     exps = report(runs)
     live = exps['hand_moved']['estimators']
     replay = exps['hand_moved_replay']['estimators']
-    for est, tol in (('vslam', 0.2), ('dcm', 0.1)):
+    # Every frame processed again (bag_play in lockstep with V-SLAM), every IMU sample used.
+    assert replay['vslam']['samples'] == live['vslam']['samples']
+    assert abs(replay['dcm']['samples'] - live['dcm']['samples']) <= 2
+    for est, tol in (('vslam', 0.1), ('dcm', 0.1)):
         for axis in ('roll', 'pitch', 'yaw'):
             a = live[est]['vs_truth'][axis]['rms_deg']
             b = replay[est]['vs_truth'][axis]['rms_deg']

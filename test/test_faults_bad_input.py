@@ -278,3 +278,24 @@ def test_corrupt_sqlite_and_missing_storage(tmp_path):
     assert con.execute('SELECT COUNT(*) FROM messages').fetchone()[0] == 100
     con.close()
     assert pathlib.Path(good / 'metadata.yaml').is_file()
+
+
+def test_repair_keeps_topics_when_a_type_is_not_installed(tmp_path):
+    """An interrupted recording whose sidecar lists a type no longer installed."""
+    import yaml
+    bag = tmp_path / 'interrupted'
+    _write_bag(bag)
+    (bag / 'metadata.yaml').unlink()        # as if the recorder had been killed
+    (bag / 'recording.yaml').write_text(yaml.safe_dump({'storage': 'mcap', 'connections': [
+        {'id': 1, 'topic': '/imu/data_raw', 'type': 'sensor_msgs/msg/Imu',
+         'qos': [['best_effort', 'volatile', 5]]},
+        {'id': 2, 'topic': '/acme/widget', 'type': WIDGET, 'qos': [['reliable', 'volatile', 10]]},
+    ]}))
+    with RosGraph(tmp_path) as g:
+        res = g.run('quad_sim', 'bag_info', '--repair', '--json', bag)
+        assert res.returncode == 0, res.stderr
+        assert 'Traceback' not in res.stderr
+        assert f'/acme/widget ({WIDGET})' in res.stderr
+        import json
+        info = json.loads(res.stdout[res.stdout.index('{'):])
+        assert {t['topic']: t['count'] for t in info['topics']} == {'/imu/data_raw': 50}

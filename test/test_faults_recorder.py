@@ -61,6 +61,9 @@ def test_recorder_sigkill_mid_flight(tmp_path):
         rec2 = g.start('quad_sim', 'bag_record', '-o', tmp_path / 'second', *TOPICS[:2],
                        name='bag_record_2')
         others = [p for p in g.procs if p is not rec]
+        deadline = time.monotonic() + 30.0
+        while 'recording' not in rec2.output() and time.monotonic() < deadline:
+            time.sleep(0.1)
         n = len(gt)
         assert gt.wait_for(n + 400, timeout=30.0)
         g.assert_running(*others)
@@ -72,7 +75,7 @@ def test_recorder_sigkill_mid_flight(tmp_path):
         fixed = g.run('quad_sim', 'bag_info', '--repair', bag)
         assert fixed.returncode == 0, fixed.stderr
         second = g.run('quad_sim', 'bag_info', '--json', tmp_path / 'second')
-        assert second.returncode == 0, second.stderr
+        assert second.returncode == 0, second.stderr + rec2.output()
         got = read_stamps(bag)
         for topic, col in cols.items():
             before = [round(t_of(m), 6) for m, w in zip(col.msgs, col.times)

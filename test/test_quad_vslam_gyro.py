@@ -49,5 +49,6 @@ def test_gyro_model_publishes_fast_pose(tmp_path):
                                m.pose.orientation.z, m.pose.orientation.w] for m in fast.msgs])
     _, e = metrics.attitude_errors(est, ref)
     st = metrics.axis_stats(e)
-    print({a: round(st[a]['rms_deg'], 3) for a in st}, file=sys.stderr)
-    assert st['roll']['rms_deg'] < 0.5 and st['pitch']['rms_deg'] < 0.5
+    print(f'pose_fast {rate:.0f} Hz, RMS', {a: round(st[a]['rms_deg'], 3) for a in st},
+          file=sys.stderr)
+    assert st['roll']['rms_deg'] < 0.2 and st['pitch']['rms_deg'] < 0.2

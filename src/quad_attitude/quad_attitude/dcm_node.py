@@ -206,6 +206,10 @@ def main(args=None):
             rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except startup.RCLError:
+        if rclpy.ok():
+            raise
+        # SIGINT/SIGTERM shut the context down while spin() was building its wait set
     finally:
         if node is not None:
             node.destroy_node()

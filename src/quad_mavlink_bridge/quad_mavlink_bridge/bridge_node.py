@@ -573,6 +573,10 @@ def main(args=None):
             rclpy.spin(node, executor=executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RCLError:
+        if rclpy.ok():
+            raise
+        # SIGINT/SIGTERM shut the context down while spin() was building its wait set
     finally:
         if node is not None:
             node.destroy_node()

@@ -8,6 +8,7 @@
     lockstep_timeout: 1.0         # wall seconds to wait for an answer, then warn and go on
     lockstep_resend: 0.25         # re-publish an unanswered IMU sample after [s] (0 = never)
     lockstep_start_wait: 10.0     # wait at start for the awaited publishers [wall s]
+    start_subscribers: 0          # wait for this many /imu/data_raw subscribers before starting
     lockstep_wait_command: true   # lockstep: wait for /motors/command stamped like the IMU sample
     lockstep_vision: false        # lockstep: also wait for /vslam/status per camera frame
     vision_delay: 0.1             # modelled vision processing delay [s]

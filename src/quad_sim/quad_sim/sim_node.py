@@ -106,6 +106,7 @@ class SimNode(Node):
         self.timeout = g('lockstep_timeout')
         self.resend = g('lockstep_resend')
         self.start_wait = g('lockstep_start_wait')
+        self.start_subscribers = g('start_subscribers')
         self.rtf = g('real_time_factor')
         self.max_age_ns = int(g('command_max_age') * 1e9)
         self.cmd_timeout_ns = int(g('command_timeout') * 1e9)
@@ -171,6 +172,9 @@ class SimNode(Node):
            '(same stamp; 0 = never)', 0.0, 60.0)
         dp('lockstep_start_wait', 10.0, 'lockstep: wall seconds to wait at start for the '
            'awaited publishers (/motors/command, /vslam/status)', 0.0, 600.0)
+        dp('start_subscribers', 0, 'wait (up to lockstep_start_wait) until /imu/data_raw has '
+           'this many subscribers (and /sim/ground_truth one) before the first tick, so that '
+           'a recorder and the estimators see the whole flight', 0, 100)
         dp('lockstep_wait_command', True, 'lockstep waits for /motors/command per IMU sample')
         dp('lockstep_vision', False, 'lockstep also waits for /vslam/status per camera frame')
         dp('vision_delay', 0.1, 'modelled vision processing delay [s]', 0.0, 5.0)
@@ -317,7 +321,19 @@ class SimNode(Node):
             if self.count_publishers(topic) == 0:
                 self._warn_once('start:' + topic, f'lockstep: no publisher on {topic} after '
                                 f'{self.start_wait} s; starting anyway')
-        if topics:
+        # Subscribers that must see the very first sample (the estimators and a recorder):
+        # start_subscribers on /imu/data_raw, and then at least one on /sim/ground_truth.
+        need = self.start_subscribers
+        for pub, topic, n in ((self.pub_imu, '/imu/data_raw', need),
+                              (self.pub_gt, '/sim/ground_truth', min(need, 1))):
+            while (pub.get_subscription_count() < n and time.monotonic() < deadline
+                   and not self._stop.is_set()):
+                time.sleep(0.02)
+            if pub.get_subscription_count() < n:
+                self._warn_once('start:subs' + topic, f'{topic}: {pub.get_subscription_count()}'
+                                f' of {n} subscribers after {self.start_wait} s; starting '
+                                'anyway')
+        if topics or self.start_subscribers:
             time.sleep(0.3)   # let the matching complete on the other side too
 
     def _run(self):

@@ -36,7 +36,7 @@ def predict_state(xc, omega_m, dt):
 
 
 def predict_with_noise(xc, omega_m, n, dt):
-    """f(x_c, ω_m, n) for a noise sample n = [V (3), n_g (3), n_b (3)] (finite-difference tests)."""
+    """f(x_c, ω_m, n) for a noise sample n = [V, n_g, n_b] (finite-difference tests)."""
     x = np.array(xc[:CAM_DIM], dtype=float)
     x[V_SL] = x[V_SL] + n[0:3]
     out = predict_state(x, omega_m - n[3:6], dt)

@@ -327,7 +327,7 @@ class GyroVslam(RobustMatching, slam.Vslam):
 
 
 class RobustVslam(RobustMatching, slam.Vslam):
-    """The thesis filter (constant-velocity model) with 1-point RANSAC and coarse-to-fine search."""
+    """The thesis filter (constant velocity) with 1-point RANSAC and coarse-to-fine search."""
 
     def __init__(self, camera, config=None, gyro_config=None):
         self.gcfg = gyro_config or GyroConfig()

@@ -93,6 +93,7 @@ def _descriptor(desc, rng):
 
 
 class VslamNode(Node):
+    IMU_STALL_S = 0.2     # gyro model: frames wait at most this much stamp time for the IMU
 
     def __init__(self):
         super().__init__('vslam_node')
@@ -334,14 +335,18 @@ class VslamNode(Node):
         self._count_dropped(t, info)
         self.last_stamp = t
         if self.motion_model == 'gyro':
-            if self._deferred is not None:       # the IMU is late: do not wait any longer
-                self._process(*self._deferred)
-                self._deferred = None
             if self.last_imu_raw is None:
                 self._warn_once('no_raw', 'motion_model gyro but no /imu/data_raw yet: the '
                                           'attitude is predicted without rotation')
+            elif t - self.last_imu_raw > self.IMU_STALL_S:
+                self._warn_once('raw_stall', f'/imu/data_raw lags the images by more than '
+                                f'{self.IMU_STALL_S} s: frames processed without waiting')
+                self._deferred = None
             elif t > self.last_imu_raw:
-                # the gyro samples up to the capture time are still on their way
+                # the gyro samples up to the capture time are still on their way: wait for
+                # them (a frame already waiting is replaced: the newest frame is processed)
+                if self._deferred is not None:
+                    self.frames_dropped += 1
                 self._deferred = (msg, img, t, t_wall0)
                 return
         self._process(msg, img, t, t_wall0)

@@ -32,7 +32,8 @@ def test_jacobians_match_finite_differences():
         for i in range(13):
             d = np.zeros(13)
             d[i] = eps
-            Fn[:, i] = (gm.predict_state(x + d, w, dt) - gm.predict_state(x - d, w, dt)) / (2 * eps)
+            Fn[:, i] = (gm.predict_state(x + d, w, dt)
+                        - gm.predict_state(x - d, w, dt)) / (2 * eps)
         np.testing.assert_allclose(F, Fn, atol=1e-7)
         Gn = np.zeros((13, 9))
         for i in range(9):
@@ -122,3 +123,10 @@ def test_coarse_to_fine_search_reaches_beyond_the_full_resolution_limit():
     # small ellipses take the plain full-resolution path
     mt2 = ps.search(tpl, true_uv + [1.0, -1.0], np.eye(2) * 4.0)
     assert ps.coarse_searches == 1 and np.linalg.norm(mt2.uv - true_uv) < 0.3
+
+
+def test_gyro_message_conversion():
+    from geometry_msgs.msg import Vector3
+    from quad_vslam import conversions as conv
+    np.testing.assert_array_equal(conv.vector3_to_array(Vector3(x=0.1, y=-2.0, z=3.5)),
+                                  [0.1, -2.0, 3.5])

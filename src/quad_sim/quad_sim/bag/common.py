@@ -181,7 +181,8 @@ def repair(path):
 
     Reads the connection list from the recorder's sidecar file and every complete message
     from the storage file, then writes a new, properly closed bag in its place.
-    Returns (number of messages recovered, storage name).
+    Topics whose message type is not installed are left out (listed in the third item).
+    Returns (number of messages recovered, storage name, skipped topics).
     """
     path = pathlib.Path(path)
     side = path / SIDECAR
@@ -207,9 +208,12 @@ def repair(path):
     writer = Writer(tmp, version=8, storage_plugin=storage_plugin(storage))
     writer.open()
     by_id = {}
+    skipped = []
     for c in conns:
         if not ensure_type(store, c['type']):
-            raise BagError(f'{path}: message type {c["type"]} of {c["topic"]} is not installed')
+            # keep every other topic: a missing definition must not cost the whole flight
+            skipped.append(f'{c["topic"]} ({c["type"]})')
+            continue
         qos = [make_qos(*q) for q in c.get('qos', [])]
         by_id[int(c['id'])] = writer.add_connection(c['topic'], c['type'], typestore=store,
                                                     offered_qos_profiles=qos)
@@ -231,7 +235,7 @@ def repair(path):
             f.rename(path / f.name.replace(tmp.name, path.name))
     _fix_metadata_paths(path, tmp.name)
     shutil.rmtree(broken)
-    return count, storage
+    return count, storage, skipped
 
 
 def _fix_metadata_paths(path, old_name):

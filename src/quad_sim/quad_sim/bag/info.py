@@ -78,8 +78,11 @@ def main(argv=None):
     args = p.parse_args(argv)
     try:
         if args.repair:
-            n, storage = repair(args.bag)
+            n, storage, skipped = repair(args.bag)
             print(f'bag_info: repaired {args.bag}: {n} messages recovered ({storage})')
+            if skipped:
+                print(f'bag_info: left out (message type not installed): {", ".join(skipped)}',
+                      file=sys.stderr)
         info = summary(args.bag, verify=not args.no_verify)
     except BagError as exc:
         print(f'bag_info: {exc}', file=sys.stderr)

@@ -15,6 +15,7 @@ import pathlib
 import sys
 
 import rclpy
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -70,8 +71,11 @@ class Recorder(Node):
         self.warned = set()
         self.early = []  # messages received before the first /clock (use_sim_time)
         self._write_sidecar()
-        self.create_timer(0.25, self.discover)
-        self.create_timer(flush_s, lambda: flush_writer(self.writer))
+        # Wall-clock timers: under use_sim_time a ROS-time timer would not fire before the
+        # first /clock, and the recorder must subscribe before the simulation starts.
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(0.25, self.discover, clock=steady)
+        self.create_timer(flush_s, lambda: flush_writer(self.writer), clock=steady)
         self.discover()
         what = 'all topics' if record_all else ', '.join(sorted(self.topics))
         self.get_logger().info(f'recording {what} into {self.out} ({storage})')

@@ -63,6 +63,8 @@ def read_flight(path, name=None, progress=True):
             ensure_type(store, c.msgtype)
         total = sum(c.msgcount for c in conns) or 1
         done = 0
+        tty = sys.stderr.isatty()
+        cr = '\r' if tty else ''
         for conn, ts, raw in reader.messages(connections=conns):
             key = wanted[conn.topic]
             msg = reader.deserialize(raw, conn.msgtype)
@@ -70,10 +72,11 @@ def read_flight(path, name=None, progress=True):
             delays[key].append(ts * 1e-9 - _stamp(msg))
             done += 1
             if progress and done % 5000 == 0:
-                sys.stderr.write(f'\r[evaluate] {path.name}: {100 * done / total:5.1f} %')
+                end = '' if tty else '\n'
+                sys.stderr.write(f'{cr}[evaluate] {path}: {100 * done / total:5.1f} %{end}')
                 sys.stderr.flush()
         if progress and total > 5000:
-            sys.stderr.write(f'\r[evaluate] {path.name}: 100.0 %\n')
+            sys.stderr.write(f'{cr}[evaluate] {path}: 100.0 %\n')
     except BagError:
         raise
     except Exception as exc:
