@@ -128,13 +128,14 @@ def figures(rep):
 
     def rms(est, axes):
         vt = e.get(est, {}).get('vs_truth', {})
-        return max(vt.get(a, {}).get('rms_deg', float('nan')) for a in axes)
+        vals = [vt.get(a, {}).get('rms_deg') for a in axes]
+        return max((v if v is not None else float('nan')) for v in vals)
     return {
         'vslam roll/pitch rms [deg]': rms('vslam', ('roll', 'pitch')),
         'vslam yaw rms [deg]': rms('vslam', ('yaw',)),
         'dcm roll/pitch rms [deg]': rms('dcm', ('roll', 'pitch')),
         'control settled roll/pitch rms [deg]': max(
-            c.get('settled', {}).get(a, {}).get('rms_deg', float('nan'))
+            c.get('settled', {}).get(a, {}).get('rms_deg') or float('nan')
             for a in ('roll', 'pitch')),
         'vision source fraction (min)': c.get('vision_source_fraction', float('nan')),
         'vslam tracking fraction': e.get('vslam', {}).get('tracking', {}).get(
@@ -198,12 +199,14 @@ def main(argv=None):
             for n, pr in procs.items():
                 samples[n].append((label, round(time.monotonic() - wall0, 1), rss_kb(pr.pid)))
 
+        newest = [0.0]
+
         def sim_t():
             msgs = list(gt.msgs[-1:])
-            if not msgs:
-                return 0.0
-            s = msgs[0].header.stamp
-            return s.sec + s.nanosec * 1e-9 - T0
+            if msgs:
+                s = msgs[0].header.stamp
+                newest[0] = max(newest[0], s.sec + s.nanosec * 1e-9 - T0)
+            return newest[0]
         started = False
         next_sample = time.monotonic() + 30.0
         last_report = time.monotonic()
@@ -235,6 +238,10 @@ def main(argv=None):
                                                      samples['dcm_node']):
                 sample('end')
         wall_sim = time.monotonic() - wall0
+        if sim.poll() is not None and sim_t() < duration - 1.0:
+            result['exits'].append({'node': 'sim_node', 'code': sim.poll(), 'sim_t': sim_t()})
+            print(f'soak: sim_node EXITED with {sim.poll()} at sim {sim_t():.1f} s\n'
+                  f'{sim.tail(5)}', flush=True)
         if not any(lb == 'end' for lb, _, _ in samples['dcm_node']):
             sample('end')
         result['sim_exit_code'] = sim.poll()
