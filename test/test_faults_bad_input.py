@@ -44,10 +44,7 @@ OUT_OF_RANGE = [
     ('quad_sim', 'sim_node', {'camera_rate_hz': 5000.0},
      ['camera_rate_hz', 'Min: 0.1', 'Max: 1000.0']),
     ('quad_mavlink_bridge', 'bridge_node', {'baud': 5}, ['baud', 'Min: 1200', 'Max: 3000000']),
-    pytest.param('quad_vslam', 'vslam_node', {'max_features': 0},
-                 ['max_features', 'Min: 1', 'Max: 200'],
-                 marks=pytest.mark.xfail(reason='vslam_node main() does not catch the '
-                                         'parameter exception yet (traceback)', strict=False)),
+    ('quad_vslam', 'vslam_node', {'max_features': 0}, ['max_features', 'Min: 1', 'Max: 200']),
 ]
 
 
@@ -166,20 +163,13 @@ def test_camera_info_with_zeros_then_valid(tmp_path):
         assert 'no valid camera matrix' in out
 
 
-ONE_LINE_TODO = pytest.mark.xfail(
-    reason='quad_vslam calibration errors are multi-line and do not name the file yet',
-    strict=False)
-
-
 @pytest.mark.skipif(not os.path.isdir(DESK), reason='monoslam_desk data missing')
 @pytest.mark.parametrize('name,text,expect', [
-    pytest.param('syntax.yaml', 'image_width: 320\nimage_height: [240\n', 'not valid YAML',
-                 marks=ONE_LINE_TODO),
+    ('syntax.yaml', 'image_width: 320\nimage_height: [240\n', 'not valid YAML'),
     ('list.yaml', '- 1\n- 2\n', 'must be a mapping'),
     ('negative.yaml', 'image_width: 320\nimage_height: 240\ncamera_matrix: {rows: 3, '
      'cols: 3, data: [-1, 0, 160, 0, -1, 120, 0, 0, 1]}\n', 'focal lengths must be positive'),
-    pytest.param('binary.yaml', '\x00\x01\x02garbage\xff', 'not valid YAML',
-                 marks=ONE_LINE_TODO),
+    ('binary.yaml', '\x00\x01\x02garbage\xff', 'not valid YAML'),
     ('missing.yaml', None, 'cannot read calibration file')])
 def test_corrupt_calibration_file(tmp_path, name, text, expect):
     """camera_node exits 1 with one line naming the problem; no traceback."""

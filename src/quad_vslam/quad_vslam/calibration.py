@@ -48,7 +48,10 @@ def parse_calibration(text):
     try:
         doc = yaml.safe_load(text)
     except yaml.YAMLError as e:
-        raise CalibrationError(f'calibration is not valid YAML: {e}') from e
+        mark = getattr(e, 'problem_mark', None)
+        where = f' (line {mark.line + 1}, column {mark.column + 1})' if mark else ''
+        problem = getattr(e, 'problem', None) or type(e).__name__
+        raise CalibrationError(f'calibration is not valid YAML{where}: {problem}') from e
     if not isinstance(doc, dict):
         raise CalibrationError('calibration YAML must be a mapping')
     try:
@@ -84,4 +87,9 @@ def load_calibration(path):
             text = f.read()
     except OSError as e:
         raise CalibrationError(f'cannot read calibration file {path}: {e}') from e
-    return parse_calibration(text)
+    except UnicodeDecodeError:
+        raise CalibrationError(f'{path}: calibration is not valid YAML (not text)') from None
+    try:
+        return parse_calibration(text)
+    except CalibrationError as e:
+        raise CalibrationError(f'{path}: {e}') from None

@@ -5,6 +5,8 @@ newest frame is always the one processed; frames that were replaced while the no
 busy are counted as dropped from the gaps between consecutive image stamps.
 """
 import math
+import re
+import sys
 import time
 
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
@@ -13,6 +15,7 @@ from quad_interfaces.msg import VslamStatus
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 import rclpy
 from rclpy._rclpy_pybind11 import RCLError
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
@@ -470,10 +473,23 @@ def _stamp_s(stamp):
 
 
 def main(args=None):
-    rclpy.init(args=args)
+    try:
+        rclpy.init(args=args)
+    except RCLError as exc:   # malformed --ros-args or parameter file
+        text = re.sub(r',? at \S+:\d+', '', ' '.join(str(exc).split()))
+        print(f'vslam_node: cannot start: {text}', file=sys.stderr)
+        return 2
     node = None
     try:
-        node = VslamNode()
+        try:
+            node = VslamNode()
+        except (ParameterException, ValueError, TypeError) as exc:
+            # out-of-range / wrongly typed parameter: one line with the allowed range
+            text = ' '.join(str(exc).split())
+            if 'Reason: ' in text:
+                text = text.split('Reason: ', 1)[1].rsplit(': ', 1)[0]
+            print(f'vslam_node: bad parameter: {text}; not started', file=sys.stderr)
+            return 2
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
@@ -489,4 +505,4 @@ def main(args=None):
 
 
 if __name__ == '__main__':
-    main()
+    sys.exit(main())
