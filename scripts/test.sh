@@ -11,7 +11,8 @@ ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
 
 if [ -z "${QUAD_IN_NETNS:-}" ]; then
-  scripts/setup.sh || exit 1
+  # --bench: the peers, among them MAVProxy, the real ground station a bridge test uses.
+  scripts/setup.sh --bench || exit 1
   if [ "$(id -u)" = 0 ] && [ -z "${QUAD_NO_NETNS:-}" ] && command -v unshare >/dev/null \
      && unshare -n true 2>/dev/null; then
     exec unshare -n env QUAD_IN_NETNS=1 bash -c 'ip link set lo up && exec "$0" "$@"' \

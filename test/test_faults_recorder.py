@@ -49,9 +49,12 @@ def test_recorder_sigkill_mid_flight(tmp_path):
         rec = g.start('quad_sim', 'bag_record', '-o', bag, *TOPICS)
         g.start('quad_attitude', 'dcm_node')
         g.start('quad_attitude', 'controller_node', params={'attitude_source': 'imu'})
+        # start_subscribers: the test's collector, the recorder, dcm_node and controller_node
+        # listen to /imu/data_raw before the first sample (the recorder cannot hold what was
+        # published before it subscribed).
         sim = g.start('quad_sim', 'sim_node', params={
             'time_mode': 'realtime', 'rig': 'gimbal', 'seed': 5, 'duration': 60.0,
-            'scenario_file': 'scenario_vision_hold.yaml'})
+            'scenario_file': 'scenario_vision_hold.yaml', 'start_subscribers': 4})
         gt = cols['/sim/ground_truth']
         assert gt.wait_for(200 * 6, timeout=60.0), sim.tail()   # 6 s into the flight
         g.kill(rec)

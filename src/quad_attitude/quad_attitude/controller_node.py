@@ -167,8 +167,13 @@ class ControllerNode(Node):
                                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.pub_status = self.create_publisher(ControllerStatus, '/controller/status',
                                                 status_qos)
-        self.create_subscription(Imu, '/imu/data_raw', self.on_raw, qos_profile_sensor_data)
-        self.create_subscription(Imu, '/imu/data', self.on_imu, qos_profile_sensor_data)
+        # Best effort like every sensor stream, with room for 0.5 s of samples: every
+        # /imu/data_raw sample must be answered (lockstep waits for it), even when a busy CPU
+        # delays this callback.
+        sensor_queue = QoSProfile(depth=100, reliability=qos_profile_sensor_data.reliability,
+                                  durability=qos_profile_sensor_data.durability)
+        self.create_subscription(Imu, '/imu/data_raw', self.on_raw, sensor_queue)
+        self.create_subscription(Imu, '/imu/data', self.on_imu, sensor_queue)
         self.create_subscription(PoseStamped, '/vslam/pose', self.on_pose, 10)
         self.create_subscription(RcChannels, '/rc/in', self.on_rc, 10)
         self.create_timer(1.0 / status_hz, self.publish_status)
