@@ -125,6 +125,14 @@ class Player:
             time.sleep(0.05)
         self.node.create_subscription(import_type(types[0]), self.answer, self._on_answer,
                                       QoSProfile(depth=100), raw=True)
+        # The answering node must receive the first trigger message too: wait until it
+        # subscribes (a best-effort message published before the match is simply gone).
+        pub = next(self.pubs[c.id] for c in self.conns if c.topic == self.trigger)
+        while pub.get_subscription_count() == 0:
+            if time.monotonic() > deadline:
+                raise BagError(f'lockstep: nobody subscribes {self.trigger} (waited 10 s)')
+            time.sleep(0.05)
+        time.sleep(0.3)  # let the match complete on the subscriber's side too
 
     def _publish_clock(self, bag_ns):
         # /clock never goes backwards, even when a late message's stamp is behind the pacing.
