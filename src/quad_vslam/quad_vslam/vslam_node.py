@@ -493,8 +493,9 @@ def main(args=None):
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except RCLError:
-        # SIGINT can land between executor steps: the context is then already shut down
+    except (RCLError, RuntimeError):
+        # SIGINT can land between executor steps: the context is then already shut down, and
+        # taking a message (with its info) can then fail inside rclpy
         if rclpy.ok():
             raise
     finally:
