@@ -128,8 +128,10 @@ def test_record_play_roundtrip(tmp_path):
         assert stamps[-1] - stamps[0] > 4.5e9
 
 
-@pytest.mark.parametrize('storage,extra,suffix', [('sqlite3', (), '*.db3'),
-                                                   ('mcap', ('--zstd',), '*.mcap')])
+@pytest.mark.parametrize('storage,extra,suffix', [
+    ('sqlite3', (), '*.db3'),
+    ('mcap', ('--zstd',), '*.mcap'),
+])
 def test_storage_variants(tmp_path, storage, extra, suffix):
     bag = tmp_path / 'flight'
     with RosGraph(tmp_path) as g:
