@@ -33,8 +33,6 @@ from quad_attitude import dcm
 from quad_attitude import startup
 from quad_interfaces.msg import ControllerStatus, MotorCommand, RcChannels
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, qos_profile_sensor_data, QoSProfile,
                        ReliabilityPolicy)
@@ -377,32 +375,7 @@ class ControllerNode(Node):
 
 
 def main(args=None):
-    try:
-        rclpy.init(args=args)
-    except startup.CONFIG_ERRORS as exc:    # malformed --ros-args or parameter file
-        print(f'controller_node: {startup.error_text(exc)}', file=sys.stderr)
-        return startup.EXIT_CODE
-    node = None
-    code = 0
-    try:
-        try:
-            node = ControllerNode()
-        except startup.CONFIG_ERRORS as exc:    # out-of-range / wrongly typed parameter
-            print(f'controller_node: {startup.error_text(exc)}', file=sys.stderr)
-            code = startup.EXIT_CODE
-        else:
-            rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except startup.RCLError:
-        if rclpy.ok():
-            raise
-        # SIGINT/SIGTERM shut the context down while spin() was building its wait set
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return startup.run('controller_node', ControllerNode, args)
 
 
 if __name__ == '__main__':

@@ -15,8 +15,6 @@ from quad_attitude import conversions as cv
 from quad_attitude import dcm
 from quad_attitude import startup
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data, QoSProfile
 from sensor_msgs.msg import Imu, MagneticField
@@ -189,32 +187,7 @@ class DcmNode(Node):
 
 
 def main(args=None):
-    try:
-        rclpy.init(args=args)
-    except startup.CONFIG_ERRORS as exc:    # malformed --ros-args or parameter file
-        print(f'dcm_node: {startup.error_text(exc)}', file=sys.stderr)
-        return startup.EXIT_CODE
-    node = None
-    code = 0
-    try:
-        try:
-            node = DcmNode()
-        except startup.CONFIG_ERRORS as exc:    # out-of-range / wrongly typed parameter
-            print(f'dcm_node: {startup.error_text(exc)}', file=sys.stderr)
-            code = startup.EXIT_CODE
-        else:
-            rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except startup.RCLError:
-        if rclpy.ok():
-            raise
-        # SIGINT/SIGTERM shut the context down while spin() was building its wait set
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return startup.run('dcm_node', DcmNode, args)
 
 
 if __name__ == '__main__':

@@ -5,9 +5,12 @@ fails rclpy.init() on a parameter file it cannot parse; the nodes print the line
 ``error_text`` (naming the parameter and the allowed range, or the file) and exit non-zero.
 """
 import re
+import sys
 
+import rclpy
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
 
 # Exceptions that mean "the configuration is wrong" while a node is being built.
 CONFIG_ERRORS = (ParameterException, ValueError, TypeError, RCLError)
@@ -25,3 +28,33 @@ def error_text(exc):
         text = re.sub(r',? at \S+:\d+', '', text)      # rcl's source locations
         return f'cannot start: {text}'
     return f'configuration error: {text}; not started'
+
+
+def run(name, node_class, args=None):
+    """main() of a node: clean start-up errors, spin, exit code 0 on SIGINT/SIGTERM."""
+    try:
+        rclpy.init(args=args)
+    except CONFIG_ERRORS as exc:    # malformed --ros-args or parameter file
+        print(f'{name}: {error_text(exc)}', file=sys.stderr)
+        return EXIT_CODE
+    node = None
+    code = 0
+    try:
+        try:
+            node = node_class()
+        except CONFIG_ERRORS as exc:    # out-of-range / wrongly typed parameter
+            print(f'{name}: {error_text(exc)}', file=sys.stderr)
+            code = EXIT_CODE
+        else:
+            rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except RCLError:
+        if rclpy.ok():
+            raise
+        # SIGINT/SIGTERM shut the context down while spin() was building its wait set
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
