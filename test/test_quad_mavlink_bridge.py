@@ -115,28 +115,29 @@ def check_values(c, st):
 
 
 def check_stamps_and_rate(col, hz, fake, seconds=2.0, stream='RAW_IMU'):
+    """The requested rate reaches ROS, on the autopilot's clock, in the ROS time base.
+
+    Nothing here depends on how fast this (shared, loaded) machine runs the fake: the fake
+    sends every tick of its clock stamped with the tick time, so the rate shows in the stamps.
+    """
     col.clear()
     n0 = fake.sent_count[stream]
-    t0 = time.monotonic()
     time.sleep(seconds)
     with col._cond:
         msgs = list(col.msgs)
-        times = list(col.times)
-    elapsed = time.monotonic() - t0
+        times = np.array(col.times)
     sent = fake.sent_count[stream] - n0
-    rate = len(msgs) / elapsed
-    # The requested rate reaches ROS: the fake (a Python thread on a loaded machine) sends
-    # close to it, and (nearly) everything it sends is published.
-    assert 0.75 * hz < sent / elapsed < 1.1 * hz, f'fake sent {sent / elapsed:.1f} Hz'
+    assert len(msgs) >= 20, f'only {len(msgs)} messages in {seconds} s'
+    # (nearly) everything the fake sent is published
     assert len(msgs) >= 0.9 * sent - 2, f'published {len(msgs)} of {sent}'
     stamps = np.array([m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in msgs])
     assert np.all(np.diff(stamps) > 0), 'stamps not increasing'
     # Stamp spacing follows the autopilot clock (10 ms), not the receive jitter.
-    np.testing.assert_allclose(np.median(np.diff(stamps)), 1.0 / hz, rtol=0.1)
-    # Stamps are in the ROS (wall) time base: within 50 ms of the receive times.
-    lag = np.array(times) - np.array(times[0]) - (stamps - stamps[0])
-    assert np.percentile(np.abs(lag), 90) < 0.05
-    return rate
+    np.testing.assert_allclose(np.median(np.diff(stamps)), 1.0 / hz, rtol=0.02)
+    # Stamps are in the ROS (wall) time base, at or a little before the receive times.
+    wall_minus_mono = time.time() - time.monotonic()
+    lag = times + wall_minus_mono - stamps
+    assert -0.01 < np.median(lag) < 0.25, f'median receive lag {np.median(lag):.3f} s'
 
 
 class GroundReceiver:

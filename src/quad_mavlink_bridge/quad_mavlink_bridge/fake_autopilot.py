@@ -27,6 +27,7 @@ mav = mavutil.mavlink
 
 SEQ_MOD = 30000  # sequence counter wraps here (RAW_IMU.xmag is int16)
 ROLL_SEQ_STEP = 1e-4  # [rad] per count when the sequence is encoded in ATTITUDE.roll
+MAX_BACKLOG = 0.25  # [s] stream ticks later than this are dropped, not sent in a burst
 
 
 @dataclasses.dataclass
@@ -160,13 +161,19 @@ class FakeAutopilot:
             with self._lock:
                 due = [(mid, t) for mid, t in self._next_due.items()]
             for mid, t in due:
-                if now >= t:
-                    self._send_stream(mid, now)
+                # A real autopilot samples on its own clock and queues what the link has not
+                # sent yet: every tick is sent, stamped with its tick time, late ones in a
+                # burst. A backlog longer than MAX_BACKLOG is dropped (a full UART buffer).
+                if now - t > MAX_BACKLOG:
+                    t = now
+                while now >= t:
+                    self._send_stream(mid, t)
                     with self._lock:
                         iv = self.intervals.get(mid)
-                        if iv is not None:
-                            nxt = t + iv
-                            self._next_due[mid] = nxt if nxt > now - iv else now + iv
+                        if iv is None:
+                            break
+                        t += iv
+                        self._next_due[mid] = t
             with self._lock:
                 nxt = min([next_hb] + list(self._next_due.values()))
             wait = max(0.0, min(0.05, nxt - time.time()))
