@@ -108,18 +108,33 @@ def test_record_play_roundtrip(tmp_path):
                 for i, msg in zip(sent[t], got[t]):
                     check_fields(t, msg, i)
 
-        # Best effort like the publishers, with a deep queue so a busy test process keeps up.
-        deep = QoSProfile(depth=2000, reliability=ReliabilityPolicy.BEST_EFFORT)
+        # By default the player offers the QoS recorded in the bag.
+        play = g.start('quad_sim', 'bag_play', bag, '--delay', '30', '--quiet')
+        offered = {}
+        deadline = time.monotonic() + 10.0
+        while len(offered) < len(TOPICS) and time.monotonic() < deadline:
+            for t in TOPICS:
+                info = g.node.get_publishers_info_by_topic(t)
+                if info:
+                    offered[t] = ('best_effort' if info[0].qos_profile.reliability ==
+                                  ReliabilityPolicy.BEST_EFFORT else 'reliable')
+            time.sleep(0.1)
+        g.stop(play)
+        assert offered == qos
+
+        # Every message, in order: --reliable serves a reliable subscriber without loss
+        # however busy this test process is (best effort would drop some on a loaded machine).
+        deep = QoSProfile(depth=2000, reliability=ReliabilityPolicy.RELIABLE)
         cols = {
             '/imu/data_raw': g.collect('/imu/data_raw', Imu, deep),
             '/camera/image_raw': g.collect('/camera/image_raw', Image, deep),
-            '/motors/command': g.collect('/motors/command', MotorCommand, 100),
+            '/motors/command': g.collect('/motors/command', MotorCommand, deep),
         }
         clock = g.collect('/clock', Clock, 100)
-        play = g.start('quad_sim', 'bag_play', bag, '--clock', '--delay', '1.5')
+        play = g.start('quad_sim', 'bag_play', bag, '--clock', '--delay', '1.5', '--reliable')
         assert wait_exit(play, 40) == 0, play.tail()
         for t in TOPICS:
-            assert cols[t].wait_for(len(sent[t]), timeout=5.0), (t, len(cols[t]), len(sent[t]))
+            assert cols[t].wait_for(len(sent[t]), timeout=10.0), (t, len(cols[t]), len(sent[t]))
             seqs = [m.header.stamp.sec for m in cols[t].msgs]
             assert seqs == sent[t], f'{t}: replayed out of order or with gaps'
         assert len(clock) > 100

@@ -1,10 +1,13 @@
 """bag_play: publish a recorded bag with its timing and QoS, like `ros2 bag play`.
 
     bag_play DIR [--rate R] [--start S] [--topics T ...] [--exclude T ...] [--loop]
-             [--clock [HZ]] [--delay S] [--lockstep TRIGGER:ANSWER] [--ros-args ...]
+             [--clock [HZ]] [--delay S] [--lockstep TRIGGER:ANSWER] [--reliable]
+             [--ros-args ...]
 
 Serialized messages are published as they are (no decoding) on publishers created with the
 QoS recorded in the bag. With --clock, /clock carries the bag time (for use_sim_time).
+With --reliable every topic is published reliable with a deep queue: best-effort subscribers
+still match, and a reliable subscriber gets every message even when it is slow.
 """
 import argparse
 import importlib
@@ -21,12 +24,16 @@ from rosgraph_msgs.msg import Clock
 from .common import BagError, iter_messages, open_reader, qos_names
 
 
-def publisher_qos(conn):
-    """QoSProfile for replaying a connection: what its publishers offered when recorded."""
+RELIABLE_DEPTH = 2000  # [messages] publisher queue with --reliable (10 s of 200 Hz IMU)
+
+
+def publisher_qos(conn, reliable=False):
+    """QoSProfile for replaying a connection: what its publishers offered when recorded, or
+    reliable with a deep queue (`reliable`)."""
     offered = conn.ext.offered_qos_profiles
-    if not offered:
-        return QoSProfile(depth=100)
-    rel, dur, depth = qos_names(offered[0])
+    rel, dur, depth = qos_names(offered[0]) if offered else ('reliable', 'volatile', 100)
+    if reliable:
+        rel, depth = 'reliable', RELIABLE_DEPTH
     return QoSProfile(
         depth=max(int(depth), 100),
         reliability=(ReliabilityPolicy.BEST_EFFORT if rel == 'best_effort'
@@ -60,6 +67,8 @@ def parse_args(argv):
     p.add_argument('-d', '--delay', type=float, default=0.0,
                    help='wait S wall seconds after creating publishers (discovery)')
     p.add_argument('--quiet', action='store_true', help='no progress line')
+    p.add_argument('--reliable', action='store_true',
+                   help='publish every topic reliable with a deep queue, whatever was recorded')
     p.add_argument('--lockstep', metavar='TRIGGER:ANSWER',
                    help='after each TRIGGER message wait for an ANSWER message with the same '
                         'header stamp (e.g. /camera/image_raw:/vslam/status), so a replay '
@@ -93,7 +102,7 @@ class Player:
                 node.get_logger().error(
                     f'{c.topic}: message type {c.msgtype} is not installed; topic skipped')
                 continue
-            self.pubs[c.id] = node.create_publisher(cls, c.topic, publisher_qos(c))
+            self.pubs[c.id] = node.create_publisher(cls, c.topic, publisher_qos(c, args.reliable))
             self.conns.append(c)
         self.clock_pub = None
         if args.clock:
