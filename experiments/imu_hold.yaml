@@ -23,4 +23,5 @@
 /controller_node:
   ros__parameters:
     use_sim_time: true
+    imu_sync_timeout: 0.5        # [s] wall: wait for the DCM (sim time waits in lockstep)
     attitude_source: imu         # overrides channel 5 (high in the shared RC script)

@@ -23,4 +23,5 @@
 /controller_node:
   ros__parameters:
     use_sim_time: true
+    imu_sync_timeout: 0.5        # [s] wall: wait for the DCM (sim time waits in lockstep)
     attitude_source: rc          # channel 5 of the scenario selects IMU or vision

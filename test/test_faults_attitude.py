@@ -50,11 +50,10 @@ def flight(tmp_path_factory):
             {'type': 'rc', 'src': '/fault/rc_in', 'dst': '/rc/in',
              'faults': [{'kind': 'drop', 'from': RC_LOST[0], 'to': RC_LOST[1]}]}])
         dcm = g.start('quad_attitude', 'dcm_node', params={'use_sim_time': True})
-        # attitude_timeout 0.5 s (default 0.1): sim_node's lockstep waits for the controller
-        # only, so under CPU load dcm_node's estimate can lag the IMU by more than 0.1 s of
-        # stamp time and the controller would stop the motors for those samples
+        # default attitude_timeout (0.1 s): the controller answers each IMU sample after the
+        # DCM's estimate for it, so under CPU load the estimate does not lag behind
         ctl = g.start('quad_attitude', 'controller_node', params={
-            'use_sim_time': True, 'attitude_source': 'imu', 'attitude_timeout': 0.5,
+            'use_sim_time': True, 'attitude_source': 'imu',
             'failsafe_disarm_s': FAILSAFE_DISARM_S})
         sim = g.start('quad_sim', 'sim_node', params={
             'time_mode': 'lockstep', 'rig': 'gimbal', 'camera_enabled': False, 'seed': 3,

@@ -47,7 +47,8 @@ def _graph(g, sim_params, faults, controller=True):
     procs = [relay, vs]
     if controller:
         procs.append(g.start('quad_attitude', 'controller_node',
-                             params={'use_sim_time': True, 'attitude_source': 'rc'}))
+                             params={'use_sim_time': True, 'attitude_source': 'rc',
+                                     'imu_sync_timeout': 0.5}))
     sim = g.start('quad_sim', 'sim_node', params={**SIM, **sim_params},
                   remap={'/camera/image_raw': '/fault/image_raw',
                          '/vslam/status': '/fault/vslam_status'})

@@ -137,6 +137,9 @@ def test_dcm_node_level_tilted_and_bad_input(tmp_path):
             assert log.count(text) == 1, f'{text!r} warned {log.count(text)} times\n{log}'
 
 
+SYNC_TIMEOUT = 2.0  # [s] wall: controller_node's wait for /imu/data (long: a busy machine)
+
+
 class _Feeder:
     """Publishes /imu/data_raw, /imu/data, /rc/in and /vslam/pose with synthetic stamps."""
 
@@ -149,9 +152,17 @@ class _Feeder:
         self.t = 50.0
         self.stamps = []
 
+    def estimate(self, t, rpy, gyro=(0, 0, 0)):
+        """Publish a /imu/data sample (the DCM's output) at stamp t."""
+        r = dcm.matrix_from_euler(*rpy)
+        est = _raw(t, r, gyro=gyro)
+        est.orientation.x, est.orientation.y, est.orientation.z, est.orientation.w = \
+            (float(x) for x in dcm.quat_from_matrix(r))
+        est.orientation_covariance[0] = 1e-4
+        self.imu.publish(est)
+
     def run(self, n, ch=None, imu_rpy=(0, 0, 0), vision_rpy=None, gyro=(0, 0, 0)):
         r_imu = dcm.matrix_from_euler(*imu_rpy)
-        q_imu = dcm.quat_from_matrix(r_imu)
         for k in range(n):
             self.t += 0.005
             if ch is not None and k % 4 == 0:
@@ -166,11 +177,7 @@ class _Feeder:
                 o = p.pose.orientation
                 o.x, o.y, o.z, o.w = (float(x) for x in q)
                 self.pose.publish(p)
-            est = _raw(self.t, r_imu, gyro=gyro)
-            est.orientation.x, est.orientation.y, est.orientation.z, est.orientation.w = \
-                (float(x) for x in q_imu)
-            est.orientation_covariance[0] = 1e-4
-            self.imu.publish(est)
+            self.estimate(self.t, imu_rpy, gyro)
             time.sleep(0.001)
             self.raw.publish(_raw(self.t, r_imu, gyro=gyro))
             self.stamps.append(round(self.t, 6))
@@ -181,7 +188,8 @@ class _Feeder:
 def test_controller_node(tmp_path):
     with RosGraph(tmp_path) as g:
         c = g.start('quad_attitude', 'controller_node',
-                    params={'failsafe_disarm_s': 0.5, 'vision_timeout': 0.3, 'rc_timeout': 0.5})
+                    params={'failsafe_disarm_s': 0.5, 'vision_timeout': 0.3, 'rc_timeout': 0.5,
+                            'imu_sync_timeout': SYNC_TIMEOUT})
         cmds = g.collect('/motors/command', MotorCommand, qos=RELIABLE)
         status = g.collect('/controller/status', ControllerStatus, qos=STATUS_QOS)
         f = _Feeder(g)
@@ -258,7 +266,27 @@ def test_controller_node(tmp_path):
         m = wait_cmd(f.run(40, ch=hover))
         assert m.armed and 1390 <= m.pwm_us[0] <= 1410
         assert not last_status().rc_failsafe
+        # 10. a raw sample is answered after the /imu/data with its stamp, with that attitude
+        # (here rolled +10 deg), not with the older (level) one
+        t1 = round(f.t + 0.005, 6)
+        f.raw.publish(_raw(t1, np.eye(3)))
+        time.sleep(0.3)
+        assert not [m for m in cmds.msgs if round(_t(m), 6) == t1], 'answered before /imu/data'
+        f.estimate(t1, (math.radians(10), 0, 0))
+        m = wait_cmd(t1)
+        assert m.armed and int(m.pwm_us[1]) > int(m.pwm_us[3]) + 10
+        # 11. no /imu/data for a sample: answered after imu_sync_timeout, and the next sample
+        # at once (the estimate that follows it, rolled -10 deg, is not waited for)
+        t2, t3 = round(t1 + 0.005, 6), round(t1 + 0.010, 6)
+        f.raw.publish(_raw(t2, np.eye(3)))
+        wait_cmd(t2)
+        f.raw.publish(_raw(t3, np.eye(3)))
+        time.sleep(0.3)
+        f.estimate(t3, (math.radians(-10), 0, 0))
+        m = wait_cmd(t3)
+        assert m.armed and int(m.pwm_us[1]) > int(m.pwm_us[3]) + 10, list(m.pwm_us)
         g.assert_running(c)
         log = c.output()
         assert log.count('vision pose stale') == 1
         assert log.count('RC lost') == 1 and 'non-finite gyro' in log
+        assert log.count('no /imu/data within') == 1, log

@@ -31,6 +31,7 @@
     vision_agree_s: 0.5          # [s] ... until it agrees again for this long
     rc_timeout: 0.5              # [s] no /rc/in for this long: failsafe
     attitude_timeout: 0.1        # [s] IMU attitude older than this: motors stopped
+    imu_sync_timeout: 0.02       # [s] wall: wait this long for the /imu/data of a raw sample
     failsafe_throttle_us: 1300.0 # [us] throttle limit during RC failsafe
     failsafe_disarm_s: 5.0       # [s] failsafe this long: motors stop
     max_dt: 0.1                  # [s] longer IMU gaps are not integrated

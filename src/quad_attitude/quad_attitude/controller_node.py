@@ -9,6 +9,12 @@ One control step per /imu/data_raw sample; the MotorCommand carries that sample'
 * ``/imu/data``: DCM attitude (source IMU). ``/vslam/pose``: vision attitude (source VISION).
 * ``/rc/in``: sticks, throttle, ch 5 attitude source (>= 1500 us vision).
 
+A raw sample is answered once the /imu/data attitude with its stamp has arrived (the DCM runs
+on the same sample), so the step uses the newest attitude whatever the CPU load; if none comes
+within ``imu_sync_timeout`` wall seconds it is answered with the latest attitude (logged once),
+and later samples are answered at once until /imu/data comes again. Before the first
+attitude, or once it is older than ``attitude_timeout``, there is no wait either.
+
 Attitude source: parameter ``attitude_source`` = 'rc' (default: chosen by ch 5), 'imu' or
 'vision'. Exactly one is active. A vision pose older than ``vision_timeout`` (imu stamp - pose
 stamp) is stale: the IMU is used and the node says so once per episode. A vision roll or pitch
@@ -23,8 +29,10 @@ becomes level (roll = pitch = 0, yaw held), the throttle is limited to
 sticks (throttle low -> disarmed). Before any RC message the controller is disarmed.
 An attitude older than ``attitude_timeout`` (or none yet) also keeps the motors stopped.
 """
+import collections
 import math
 import sys
+import time
 
 from geometry_msgs.msg import PoseStamped
 from quad_attitude import controller as ctl
@@ -33,6 +41,7 @@ from quad_attitude import dcm
 from quad_attitude import startup
 from quad_interfaces.msg import ControllerStatus, MotorCommand, RcChannels
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, qos_profile_sensor_data, QoSProfile,
                        ReliabilityPolicy)
@@ -133,6 +142,9 @@ class ControllerNode(Node):
             'RC failsafe lasting this long stops the motors [s]', 0.0, 1e3)).value
         self.max_dt = f('max_dt', 0.1, _desc(
             'longer gaps between IMU samples are not integrated [s]', 0.0, 10.0)).value
+        self.sync_timeout = f('imu_sync_timeout', 0.02, _desc(
+            'wait at most this long (wall clock) for the /imu/data sample of a raw sample '
+            'before answering it with the latest attitude; 0 = no wait [s]', 0.0, 10.0)).value
         status_hz = f('status_rate_hz', 10.0, _desc('status publication rate [Hz]',
                                                     0.1, 100.0)).value
 
@@ -159,6 +171,8 @@ class ControllerNode(Node):
         self.last_stamp = None
         self._warned = set()
         self._gap_logged = None      # (stamp, gap) of the last IMU gap warning [s]
+        self.pending = collections.deque()  # (wall time, raw Imu) waiting for its attitude
+        self.sync_lost = False       # an attitude did not come in time: no wait until one does
 
         self.pub_cmd = self.create_publisher(MotorCommand, '/motors/command', 10)
         status_qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -175,6 +189,12 @@ class ControllerNode(Node):
         self.create_subscription(PoseStamped, '/vslam/pose', self.on_pose, 10)
         self.create_subscription(RcChannels, '/rc/in', self.on_rc, 10)
         self.create_timer(1.0 / status_hz, self.publish_status)
+        self.sync_timer = None
+        if self.sync_timeout > 0.0:
+            # wall clock: under use_sim_time a lockstep sim's clock waits for this answer
+            self.sync_timer = self.create_timer(self.sync_timeout, self.on_sync_timeout,
+                                                clock=Clock(clock_type=ClockType.STEADY_TIME),
+                                                autostart=False)
         self.publish_status()
 
     # -- helpers --------------------------------------------------------------------------
@@ -219,6 +239,11 @@ class ControllerNode(Node):
         w = cv.vec3(msg.angular_velocity)
         if raw is not None and all(math.isfinite(x) for x in w):
             self.bias = tuple(r - c for r, c in zip(raw, w))
+        self.sync_lost = False
+        while self.pending and cv.stamp_to_sec(self.pending[0][1].header.stamp) <= t:
+            self.step(self.pending.popleft()[1])
+        if not self.pending and self.sync_timer is not None:
+            self.sync_timer.cancel()
 
     def on_pose(self, msg: PoseStamped):
         try:
@@ -244,7 +269,39 @@ class ControllerNode(Node):
         self.raw_gyro[key] = gyro
         if len(self.raw_gyro) > 64:
             self.raw_gyro.pop(next(iter(self.raw_gyro)))
+        # Wait for the DCM's answer, unless it will not come: no DCM output yet or for a while,
+        # sync lost, or an accelerometer reading the DCM drops.
+        imu = self.att_imu
+        if (self.sync_timer is not None and not self.sync_lost and imu is not None
+                and imu[0] < t <= imu[0] + self.attitude_timeout
+                and not dcm.sample_problem(None, cv.vec3(msg.linear_acceleration))):
+            if not self.pending:
+                self.sync_timer.reset()
+            self.pending.append((time.monotonic(), msg))
+        else:
+            self.flush_pending()
+            self.step(msg)
 
+    def flush_pending(self):
+        while self.pending:
+            self.step(self.pending.popleft()[1])
+        if self.sync_timer is not None:
+            self.sync_timer.cancel()
+
+    def on_sync_timeout(self):
+        """No /imu/data within imu_sync_timeout: answer with the latest attitude, and stop
+        waiting until /imu/data comes again (a stopped DCM costs one timeout, not one each)."""
+        if self.pending and self.pending[0][0] <= time.monotonic() - self.sync_timeout:
+            self.sync_lost = True
+            self.warn_once('sync', f'no /imu/data within {self.sync_timeout} s of the raw '
+                           'sample it answers; stepping with the latest attitude until it '
+                           'comes again')
+            self.flush_pending()
+
+    def step(self, msg: Imu):
+        """One control step for a (checked) raw sample; publishes its MotorCommand."""
+        t = cv.stamp_to_sec(msg.header.stamp)
+        gyro = cv.vec3(msg.angular_velocity)
         dt = 0.0 if self.last_t is None else t - self.last_t
         if dt < 0.0:
             self.warn_once('raw:dt', f'/imu/data_raw: stamp step {dt:.3f} s outside '
