@@ -15,49 +15,23 @@ Writes out/bench/bench_attitude_closed_loop.json.
 import json
 import math
 import pathlib
+import sys
 import time
 
 import numpy as np
 from quad_attitude import controller as ctl
-from quad_attitude import dcm
 from quad_attitude import pid_design
-from quad_sim.params import MotorParams, VehicleParams
-from quad_sim.pilot import Scenario
-from quad_sim.simulator import SimConfig, Simulator
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / 'test'))  # closed_loop.py, shared with the closed-loop test
 TAUS = (0.0, 0.02, 0.05, 0.065, 0.08, 0.1)
 STEP_T, STEP_DEG, T_END = 8.0, 10.0, 14.0
 
 
 def fly(gains, tau, seed=0):
-    segs = [{'ch': 3, 'type': 'ramp', 't0': 0.5, 't1': 1.5, 'from': 1000, 'to': 1395},
-            {'ch': 1, 'type': 'step', 't0': STEP_T, 'value': 1750}]
-    sim = Simulator(VehicleParams(), MotorParams(tau=tau),
-                    SimConfig(rig='gimbal', camera_enabled=False, seed=seed),
-                    scenario=Scenario({'rc': {'segments': segs}}))
-    p = ctl.ControllerParams(gains=gains)
-    est, cst, mag, t_prev = None, ctl.ControllerState(), None, None
-    log = []
-    while sim.t < T_END:
-        if sim.due('mag'):
-            mag = sim.mag_sample().tolist()
-        if sim.due('imu'):
-            gyro, accel = sim.imu_sample()
-            t = sim.t
-            if est is None:
-                est = dcm.initial_state(accel, mag)
-            else:
-                est = dcm.update(est, gyro.tolist(), accel.tolist(), mag, t - t_prev)
-            dt = 0.0 if t_prev is None else t - t_prev
-            t_prev = t
-            ch = sim.rc_sample()
-            ref = ctl.rc_reference(ch, cst.yaw_ref, dt, p)
-            cst, out = ctl.step(cst, dcm.euler_zyx(est.r), est.omega, ref, ch[2], dt, p)
-            sim.set_command(out.pwm_us, out.armed)
-            log.append((t, *sim.quad.euler()))
-        sim.step()
-    return np.array(log), sim.quad.stop_hits
+    import closed_loop
+    return closed_loop.fly(gains, tau, [{'ch': 1, 'type': 'step', 't0': STEP_T, 'value': 1750}],
+                           T_END, seed)
 
 
 def metrics(log, hits):

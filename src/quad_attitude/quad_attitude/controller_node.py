@@ -39,8 +39,9 @@ from quad_attitude import controller as ctl
 from quad_attitude import conversions as cv
 from quad_attitude import dcm
 from quad_attitude import startup
+from quad_attitude.startup import describe as _desc, GAP_LOG_PERIOD
 from quad_interfaces.msg import ControllerStatus, MotorCommand, RcChannels
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, qos_profile_sensor_data, QoSProfile,
@@ -49,14 +50,6 @@ from sensor_msgs.msg import Imu
 
 IMU, VISION = ControllerStatus.SOURCE_IMU, ControllerStatus.SOURCE_VISION
 RC_MIN_US, RC_MAX_US = 800, 2200     # pulses outside this are not a receiver reading
-GAP_LOG_PERIOD = 5.0                 # stamp seconds between two IMU gap warnings at most
-
-
-def _desc(text, lo=None, hi=None):
-    d = ParameterDescriptor(description=text)
-    if lo is not None:
-        d.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
-    return d
 
 
 class ControllerNode(Node):
@@ -174,7 +167,8 @@ class ControllerNode(Node):
         self.pending = collections.deque()  # (wall time, raw Imu) waiting for its attitude
         self.sync_lost = False       # an attitude did not come in time: no wait until one does
 
-        self.pub_cmd = self.create_publisher(MotorCommand, '/motors/command', 10)
+        # reliable with 0.5 s of history: a slow recorder loses no command
+        self.pub_cmd = self.create_publisher(MotorCommand, '/motors/command', 100)
         status_qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.pub_status = self.create_publisher(ControllerStatus, '/controller/status',

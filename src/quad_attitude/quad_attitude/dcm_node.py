@@ -14,19 +14,10 @@ import sys
 from quad_attitude import conversions as cv
 from quad_attitude import dcm
 from quad_attitude import startup
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from quad_attitude.startup import describe as _desc, GAP_LOG_PERIOD
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data, QoSProfile
 from sensor_msgs.msg import Imu, MagneticField
-
-GAP_LOG_PERIOD = 5.0    # stamp seconds between two IMU gap warnings at most
-
-
-def _desc(text, lo=None, hi=None):
-    d = ParameterDescriptor(description=text)
-    if lo is not None:
-        d.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
-    return d
 
 
 class DcmNode(Node):

@@ -1,4 +1,5 @@
-"""One-line start-up errors of the nodes: bad parameters and malformed parameter files.
+"""Node plumbing shared by dcm_node and controller_node: parameter descriptors, and one-line
+start-up errors for bad parameters and malformed parameter files.
 
 rclpy raises on an out-of-range or wrongly typed parameter when it is declared, and rcl
 fails rclpy.init() on a parameter file it cannot parse; the nodes print the line returned by
@@ -7,6 +8,7 @@ fails rclpy.init() on a parameter file it cannot parse; the nodes print the line
 import re
 import sys
 
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 import rclpy
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.exceptions import ParameterException
@@ -15,6 +17,15 @@ from rclpy.executors import ExternalShutdownException
 # Exceptions that mean "the configuration is wrong" while a node is being built.
 CONFIG_ERRORS = (ParameterException, ValueError, TypeError, RCLError)
 EXIT_CODE = 2
+GAP_LOG_PERIOD = 5.0    # stamp seconds between two IMU gap warnings at most
+
+
+def describe(text, lo=None, hi=None):
+    """ParameterDescriptor with a description and, if given, a float range [lo, hi]."""
+    d = ParameterDescriptor(description=text)
+    if lo is not None:
+        d.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
+    return d
 
 
 def error_text(exc):

@@ -126,7 +126,8 @@ class SimNode(Node):
         self.pub_img = self.create_publisher(Image, '/camera/image_raw', sd)
         self.pub_info = self.create_publisher(CameraInfo, '/camera/camera_info', sd)
         self.pub_rc = self.create_publisher(RcChannels, '/rc/in', 10)
-        self.pub_gt = self.create_publisher(Odometry, '/sim/ground_truth', QoSProfile(depth=50))
+        # reliable with 1 s of history: a slow recorder or evaluator loses nothing
+        self.pub_gt = self.create_publisher(Odometry, '/sim/ground_truth', QoSProfile(depth=200))
         self.pub_clock = self.create_publisher(Clock, '/clock', 10)
         self.create_subscription(MotorCommand, '/motors/command', self._on_command, 10)
         if self.wait_vision:

@@ -89,43 +89,19 @@ class RobustMatching:
         self._rejected = []
         return res
 
-    def _search(self, image):
+    def _matcher(self, image):
         if not self.gcfg.coarse_to_fine:
-            return super()._search(image)
+            return super()._matcher(image)
         c = self.cfg
-        if not self.feats:
-            return super()._search(image)
-        uv, valid, Hc, Hf = self._predict_all()
-        m = c.patch_half
-        valid &= ((uv[:, 0] >= m) & (uv[:, 0] <= self.camera.width - 1 - m)
-                  & (uv[:, 1] >= m) & (uv[:, 1] <= self.camera.height - 1 - m))
-        idx = np.flatnonzero(valid)
-        vis = [self.feats[i] for i in idx]
-        uvp = uv[idx]
-        Hc = Hc[idx]
-        Hf = [Hf[i] for i in idx]
-        k = len(vis)
-        S = self._innovation_cov(vis, Hc, Hf) if k else np.zeros((0, 2, 2))
-        ok = np.zeros(k, dtype=bool)
-        uvm = np.full((k, 2), np.nan)
-        nis = np.zeros(k)
-        if k:
-            templates = self._templates(vis)
-            Sinv = np.linalg.inv(S)
-            ps = pyramid.PyramidSearch(image, c.chi2_search, c.ncc_min, c.max_search_half,
-                                       self.gcfg.pyramid_min_half)
-            for j in range(k):
-                mt = ps.search(templates[j], uvp[j], S[j])
-                if mt is None:
-                    continue
-                nu = mt.uv - uvp[j]
-                d2 = float(nu @ Sinv[j] @ nu)
-                if d2 <= c.chi2_gate:
-                    ok[j] = True
-                    uvm[j] = mt.uv
-                    nis[j] = d2
-            self.coarse_searches += ps.coarse_searches
-        return vis, uvp, S, Hc, Hf, ok, uvm, nis
+        ps = pyramid.PyramidSearch(image, c.chi2_search, c.ncc_min, c.max_search_half,
+                                   self.gcfg.pyramid_min_half)
+
+        def match(template, uv, S):
+            n0 = ps.coarse_searches
+            mt = ps.search(template, uv, S)
+            self.coarse_searches += ps.coarse_searches - n0
+            return mt
+        return match
 
     def _update(self, feats, z, h, Hc, Hf):
         g = self.gcfg

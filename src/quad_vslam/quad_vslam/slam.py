@@ -157,6 +157,13 @@ class Vslam:
         self.q_map_W = quat.mul(quat.mul(q_map_body, self.q_body_cam),
                                 quat.conj(self.x[3:7]))
 
+    def realign(self, q_then, q_map_body):
+        """Rotate the map frame so that q_then, an attitude this filter reported earlier,
+        becomes q_map_body: `align` for a past frame, applied late. Map points, positions and
+        the attitude from now on turn with it."""
+        c = quat.mul(quat.normalize(q_map_body), quat.conj(quat.normalize(q_then)))
+        self.q_map_W = quat.normalize(quat.mul(c, self.q_map_W))
+
     def attitude(self):
         """q_map_body (w-first) of the current state."""
         q_map_cam = quat.mul(self.q_map_W, self.x[3:7])
@@ -334,6 +341,12 @@ class Vslam:
                 out.append(f.patch)
         return out
 
+    def _matcher(self, image):
+        """The active search of one frame: match(template, uv, S) -> Match or None."""
+        c = self.cfg
+        return lambda template, uv, S: matching.search(image, template, uv, S, c.chi2_search,
+                                                       c.ncc_min, c.max_search_half)
+
     def _search(self, image):
         c = self.cfg
         if not self.feats:
@@ -358,9 +371,9 @@ class Vslam:
         if k:
             templates = self._templates(vis)
             Sinv = np.linalg.inv(S)
+            match = self._matcher(image)
             for j in range(k):
-                mt = matching.search(image, templates[j], uvp[j], S[j], c.chi2_search,
-                                     c.ncc_min, c.max_search_half)
+                mt = match(templates[j], uvp[j], S[j])
                 if mt is None:
                     continue
                 nu = mt.uv - uvp[j]

@@ -4,6 +4,7 @@ Processing happens inside the image callback on a depth-1 sensor-data subscripti
 newest frame is always the one processed; frames that were replaced while the node was
 busy are counted as dropped from the gaps between consecutive image stamps.
 """
+import collections
 import math
 import re
 import sys
@@ -144,7 +145,9 @@ class VslamNode(Node):
         self.camera_info = None
         self.imu_q = None           # latest IMU attitude, w-first
         self.imu_stamp = None
+        self.imu_hist = collections.deque(maxlen=400)  # (stamp, q) of /imu/data, 2 s at 200 Hz
         self.aligned = False
+        self._align_at = None       # (frame stamp, filter attitude then): waits for /imu/data
         self.last_stamp = None
         self.period = None
         self.last_seq = None
@@ -160,7 +163,11 @@ class VslamNode(Node):
         self.create_subscription(Image, '/camera/image_raw', self._on_image, latest)
         self.create_subscription(CameraInfo, '/camera/camera_info', self._on_info,
                                  qos_profile_sensor_data)
-        self.create_subscription(Imu, '/imu/data', self._on_imu, qos_profile_sensor_data)
+        # deep queue: every estimate reaches the alignment history while a frame is processed
+        imu_qos = QoSProfile(depth=100, reliability=qos_profile_sensor_data.reliability,
+                             durability=qos_profile_sensor_data.durability,
+                             history=qos_profile_sensor_data.history)
+        self.create_subscription(Imu, '/imu/data', self._on_imu, imu_qos)
         if self.motion_model == 'gyro':
             # deep queue: samples wait while a frame is processed
             raw_qos = QoSProfile(depth=100, reliability=qos_profile_sensor_data.reliability,
@@ -221,6 +228,7 @@ class VslamNode(Node):
         self.camera_info = msg
         self.vslam = self._make_filter(model)
         self.last_stamp = None
+        self._align_at = None
         if not first:
             self.resets += 1
             self.get_logger().warning('camera calibration changed: filter re-initialised')
@@ -245,11 +253,13 @@ class VslamNode(Node):
             return
         self.imu_q = q / n
         self.imu_stamp = _stamp_s(msg.header.stamp)
+        self.imu_hist.append((self.imu_stamp, self.imu_q))
         if self.first_imu_stamp is None:
             self.first_imu_stamp = self.imu_stamp
         if (self.align_on_start and not self.aligned and self.vslam is not None
                 and self.align_delay <= 0.0):
             self._align_on_start()
+        self._resolve_alignment()
 
     def _on_imu_raw(self, msg):
         if self.vslam is None:
@@ -280,10 +290,24 @@ class VslamNode(Node):
 
     def _align_on_start(self):
         self.vslam.align(self.imu_q)
+        self._aligned_to(self.imu_q)
+
+    def _aligned_to(self, q):
         self.aligned = True
-        rpy = conv.rpy_deg(self.imu_q)
+        rpy = conv.rpy_deg(q)
         self.get_logger().info(f'attitude aligned to /imu/data: roll {rpy[0]:.2f} pitch '
                                f'{rpy[1]:.2f} yaw {rpy[2]:.2f} deg')
+
+    def _resolve_alignment(self):
+        """Apply a pending frame alignment once /imu/data has reached that frame's stamp."""
+        if self._align_at is None or not self.imu_hist or self.imu_hist[-1][0] < self._align_at[0]:
+            return False
+        t_a, q_then = self._align_at
+        self._align_at = None
+        _, q = min(self.imu_hist, key=lambda s: abs(s[0] - t_a))    # nearest to the frame
+        self.vslam.realign(q_then, q)
+        self._aligned_to(q)
+        return True
 
     def _imu_attitude(self, t_img=None):
         if self.imu_q is None:
@@ -364,17 +388,20 @@ class VslamNode(Node):
         except Exception as e:  # a filter bug must not take the node down
             self.get_logger().error(f'filter failed on this frame ({e!r}); re-initialised')
             self.vslam.reset(self._imu_attitude(t))
+            self._align_at = None
             return
         self.frames += 1
-        if (self.align_on_start and not self.aligned and self.align_delay > 0.0
-                and self.first_imu_stamp is not None
-                and t >= self.first_imu_stamp + self.align_delay
-                and abs(t - self.imu_stamp) <= 0.02):
-            # The IMU attitude of (nearly) this frame's time: the filter's attitude is the
-            # frame's, so the alignment is consistent even while the vehicle moves.
-            self._align_on_start()
-            res.q_map_body = self.vslam.attitude()
+        if (self.align_on_start and not self.aligned and self._align_at is None
+                and self.align_delay > 0.0 and self.first_imu_stamp is not None
+                and t >= self.first_imu_stamp + self.align_delay):
+            # Align this frame to the IMU attitude of its own time (consistent while the
+            # vehicle moves), applied once dcm_node's estimate for that time is here: now or
+            # with a later /imu/data. So the result does not depend on how far dcm_node lags.
+            self._align_at = (t, self.vslam.attitude())
+            if self._resolve_alignment():
+                res.q_map_body = self.vslam.attitude()
         if res.state == slam.LOST:
+            self._align_at = None       # the filter restarts; aligned again at the next frame
             reason = getattr(self.vslam, 'lost_reason', '')
             imu = self._imu_attitude(t)
             if imu is not None:
@@ -441,6 +468,7 @@ class VslamNode(Node):
         imu = self._imu_attitude()
         self.vslam.reset(imu)
         self.last_stamp = None
+        self._align_at = None
         response.success = True
         response.message = 'filter re-initialised' + (' with the IMU attitude' if imu is not None
                                                       else ' keeping the attitude')

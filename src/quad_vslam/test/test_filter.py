@@ -81,6 +81,27 @@ def test_align_reset_and_frames():
         v.feed_frame(1.0, img)
 
 
+def test_realign_equals_align_at_that_time():
+    """A late alignment (realign with the attitude reported then) gives the same frame as
+    `align` applied at that time, whatever the filter did in between."""
+    cam = CameraModel(320, 240, 250.0, 250.0, 160.0, 120.0)
+    now, late = slam.Vslam(cam), slam.Vslam(cam)
+    q_cam_then = quat.from_euler_rpy(0.02, -0.03, 0.1)
+    q_cam_later = quat.from_euler_rpy(-0.1, 0.2, 0.4)
+    q_imu = quat.from_euler_rpy(0.1, -0.2, 1.0)
+    for v in (now, late):
+        v.x[0:3] = [0.1, -0.2, 0.3]
+        v.x[3:7] = q_cam_then
+    now.align(q_imu)
+    q_then = late.attitude()
+    for v in (now, late):
+        v.x[3:7] = q_cam_later                              # the filter moves on
+    late.realign(q_then, q_imu)
+    assert quat.angle_between(late.attitude(), now.attitude()) < 1e-12
+    np.testing.assert_allclose(late.position(), now.position(), atol=1e-12)
+    assert quat.angle_between(late.attitude(), q_imu) > 0.1   # not simply set to q_imu
+
+
 def _run_synthetic(cam, scene, duration, rate, cfg=None, noise=2.0):
     v = slam.Vslam(cam, cfg)
     q0 = gimbal_attitude(0.0)
