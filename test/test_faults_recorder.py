@@ -98,5 +98,7 @@ def test_recorder_sigkill_mid_flight(tmp_path):
         print(f'recorder SIGKILL at sim {t_kill:.2f} s: repaired bag ends {lost_s:.3f} s '
               f'before the kill; {sum(len(v) for v in got.values())} messages recovered; '
               f'images {len(img)}, largest gap {gaps.max() * 1e3:.1f} ms')
-        assert 0.0 <= lost_s <= 1.0, lost_s
+        # (t_kill is the newest ground truth this test process had when it killed the
+        # recorder; on a loaded machine the recorder can be ahead of it: lost_s < 0)
+        assert -0.5 <= lost_s <= 1.0, lost_s
         assert len(img) > 60 * 4 and gaps.max() < 3.5 / 60.0

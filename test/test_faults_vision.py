@@ -161,8 +161,11 @@ def test_bad_measurements_controller_falls_back(flight):
         st = next(s for s in cst if t_of(s) == t_off)
         assert st.source_requested == ControllerStatus.SOURCE_VISION and not st.vision_stale
         assert 'vision attitude disagrees with the IMU' in flight['logs']['controller_node']
-    # the vehicle follows the false attitude until the disagreement limit, then levels
-    assert tilt < 10.0, tilt
+    # The vehicle follows the false attitude until the disagreement limit, then levels: it is
+    # never flown on a vision attitude more than the limit (15 deg) from the IMU's, so its
+    # tilt stays below it. (Where within that bound it peaks depends on how fast V-SLAM
+    # follows the false motion, which varies from run to run: 7-10 deg seen.)
+    assert tilt < 15.0, tilt
     assert np.abs(flight['gt_rpy'][flight['gt_t'] >= END - 1.0, :2]).max() < 3.0
 
 

@@ -147,7 +147,8 @@ class VslamNode(Node):
         self.imu_stamp = None
         self.imu_hist = collections.deque(maxlen=400)  # (stamp, q) of /imu/data, 2 s at 200 Hz
         self.aligned = False
-        self._align_at = None       # (frame stamp, filter attitude then): waits for /imu/data
+        self._align_at = None       # (frame stamp, filter attitude then, log it): alignment
+        #                             waiting for the /imu/data of that stamp
         self.last_stamp = None
         self.period = None
         self.last_seq = None
@@ -302,11 +303,12 @@ class VslamNode(Node):
         """Apply a pending frame alignment once /imu/data has reached that frame's stamp."""
         if self._align_at is None or not self.imu_hist or self.imu_hist[-1][0] < self._align_at[0]:
             return False
-        t_a, q_then = self._align_at
+        t_a, q_then, announce = self._align_at
         self._align_at = None
         _, q = min(self.imu_hist, key=lambda s: abs(s[0] - t_a))    # nearest to the frame
         self.vslam.realign(q_then, q)
-        self._aligned_to(q)
+        if announce:
+            self._aligned_to(q)
         return True
 
     def _imu_attitude(self, t_img=None):
@@ -397,15 +399,18 @@ class VslamNode(Node):
             # Align this frame to the IMU attitude of its own time (consistent while the
             # vehicle moves), applied once dcm_node's estimate for that time is here: now or
             # with a later /imu/data. So the result does not depend on how far dcm_node lags.
-            self._align_at = (t, self.vslam.attitude())
+            self._align_at = (t, self.vslam.attitude(), True)
             if self._resolve_alignment():
                 res.q_map_body = self.vslam.attitude()
         if res.state == slam.LOST:
-            self._align_at = None       # the filter restarts; aligned again at the next frame
             reason = getattr(self.vslam, 'lost_reason', '')
             imu = self._imu_attitude(t)
+            self._align_at = None
             if imu is not None:
+                # the latest estimate at once, refined to this frame's own when it is here
                 self.vslam.align(imu)
+                self._align_at = (t, self.vslam.attitude(), False)
+                self._resolve_alignment()
             self.get_logger().warning(f'V-SLAM lost ({reason}); re-initialised'
                                       + (' with the IMU attitude' if imu is not None else ''))
             res.q_map_body = self.vslam.attitude()
