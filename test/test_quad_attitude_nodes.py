@@ -120,7 +120,14 @@ def test_dcm_node_level_tilted_and_bad_input(tmp_path):
         stamps = [round(_t(m), 6) for m in out_a.msgs]
         assert not bad & set(stamps), 'a bad sample produced an output'
         assert all(s2 > s1 for s1, s2 in zip(stamps, stamps[1:])), 'stamps not increasing'
-        assert len(stamps) > 300                   # good samples come through
+        # Good samples come through before the bad ones, between them and the gap, and after
+        # the gap (counted per stretch: best-effort delivery to this busy process may drop
+        # some on a loaded machine).
+        st = np.array(stamps)
+        t_bad, t_gap = 100.0 + 150 * 0.005, t
+        for lo, hi in ((100.0, t_bad), (t_bad, t_gap + 1e-6), (t_gap + 0.4, last + 1e-6)):
+            n = int(np.sum((st > lo) & (st < hi)))
+            assert n >= 20, f'{n} outputs in ({lo:.3f}, {hi:.3f}): {len(st)} in all'
         for m in out_a.msgs:
             rpy = _rpy(m)
             assert abs(rpy[0]) < 0.5 and abs(rpy[1]) < 0.5 and abs(rpy[2] - 90.0) < 0.5, rpy

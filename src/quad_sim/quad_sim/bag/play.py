@@ -42,6 +42,18 @@ def publisher_qos(conn, reliable=False):
                     else DurabilityPolicy.VOLATILE))
 
 
+def sleep_unless_shutdown(seconds):
+    """time.sleep that ends early when SIGINT/SIGTERM shut rclpy down (rclpy's signal handler
+    shuts the context down instead of raising KeyboardInterrupt). False if it did."""
+    deadline = time.monotonic() + seconds
+    while rclpy.ok():
+        left = deadline - time.monotonic()
+        if left <= 0:
+            return True
+        time.sleep(min(left, 0.05))
+    return False
+
+
 def header_stamp_ns(data):
     """Header stamp of a serialized message whose first field is std_msgs/Header [ns]."""
     # After the 4-byte CDR encapsulation header, whose second byte says the byte order.
@@ -131,7 +143,8 @@ class Player:
                 break
             if time.monotonic() > deadline:
                 raise BagError(f'lockstep: nobody publishes {self.answer} (waited 10 s)')
-            time.sleep(0.05)
+            if not sleep_unless_shutdown(0.05):
+                return
         self.node.create_subscription(import_type(types[0]), self.answer, self._on_answer,
                                       QoSProfile(depth=100), raw=True)
         # The answering node must receive the first trigger message too: wait until it
@@ -140,8 +153,9 @@ class Player:
         while pub.get_subscription_count() == 0:
             if time.monotonic() > deadline:
                 raise BagError(f'lockstep: nobody subscribes {self.trigger} (waited 10 s)')
-            time.sleep(0.05)
-        time.sleep(0.3)  # let the match complete on the subscriber's side too
+            if not sleep_unless_shutdown(0.05):
+                return
+        sleep_unless_shutdown(0.3)  # let the match complete on the subscriber's side too
 
     def _publish_clock(self, bag_ns):
         # /clock never goes backwards, even when a late message's stamp is behind the pacing.
@@ -162,6 +176,8 @@ class Player:
         span = max(1, self.end_ns - self.start_ns)
         tty = sys.stderr.isatty()
         for conn, ts, data in iter_messages(self.reader, self.conns, self.start_ns):
+            if not rclpy.ok():
+                return False
             due = (ts - self.start_ns) / 1e9 / rate
             while True:
                 now = time.monotonic() - t0_wall
@@ -230,12 +246,11 @@ def main(argv=None):
     code = 0
     try:
         player = Player(node, reader, args)
-        if args.delay > 0:
-            time.sleep(args.delay)
-        while player.play_once() and args.loop:
-            pass
-        # Let reliable subscribers fetch the last samples before the publishers go away.
-        time.sleep(0.3)
+        if sleep_unless_shutdown(args.delay):
+            while player.play_once() and args.loop:
+                pass
+            # Let reliable subscribers fetch the last samples before the publishers go away.
+            sleep_unless_shutdown(0.3)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except BagError as exc:
