@@ -248,6 +248,15 @@ def test_controller_node(tmp_path):
         st = last_status()
         assert st.source_requested == ControllerStatus.SOURCE_VISION
         assert st.source_active == ControllerStatus.SOURCE_VISION and not st.vision_stale
+        # 5b. vision 10 deg off the IMU (inside the 15 deg limit) for longer than
+        # vision_sustained_s (0.5 s, counted from step 5): not used
+        wait_cmd(f.run(80, ch=vis, vision_rpy=(math.radians(-10), 0, 0)))
+        st = last_status()
+        assert st.source_requested == ControllerStatus.SOURCE_VISION and not st.vision_stale
+        assert st.source_active == ControllerStatus.SOURCE_IMU
+        # 5c. vision within 5 deg of the IMU for vision_agree_s (0.5 s): used again
+        wait_cmd(f.run(120, ch=vis, vision_rpy=(math.radians(-2), 0, 0)))
+        assert last_status().source_active == ControllerStatus.SOURCE_VISION
 
         # 6. vision stops: after 0.3 s of stamps the IMU (level) takes over
         m = wait_cmd(f.run(120, ch=vis))
@@ -297,3 +306,5 @@ def test_controller_node(tmp_path):
         assert log.count('vision pose stale') == 1
         assert log.count('RC lost') == 1 and 'non-finite gyro' in log
         assert log.count('no /imu/data within') == 1, log
+        assert log.count('vision attitude disagrees with the IMU by 10.0 deg (> 5.0 for 0.5 s)') \
+            == 1 and log.count('vision attitude agrees with the IMU again') == 1, log

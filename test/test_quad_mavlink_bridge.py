@@ -77,13 +77,16 @@ def requested(fake):
 
 
 def collect_all(g):
+    # best effort like the publishers, with a deep queue: the fake sends late ticks in a burst
+    # and this test process may be busy when they arrive
+    deep = QoSProfile(depth=500, reliability=qos_profile_sensor_data.reliability)
     return {
-        'imu': g.collect('/imu/data_raw', Imu, qos=qos_profile_sensor_data),
-        'mag': g.collect('/imu/mag', MagneticField, qos=qos_profile_sensor_data),
-        'baro': g.collect('/baro', FluidPressure, qos=qos_profile_sensor_data),
+        'imu': g.collect('/imu/data_raw', Imu, qos=deep),
+        'mag': g.collect('/imu/mag', MagneticField, qos=deep),
+        'baro': g.collect('/baro', FluidPressure, qos=deep),
         'rc': g.collect('/rc/in', RcChannels),
-        'att': g.collect('/mavlink/attitude', Imu, qos=qos_profile_sensor_data),
-        'servo': g.collect('/mavlink/servo_output', MotorCommand, qos=qos_profile_sensor_data),
+        'att': g.collect('/mavlink/attitude', Imu, qos=deep),
+        'servo': g.collect('/mavlink/servo_output', MotorCommand, qos=deep),
         'status': g.collect('/mavlink/status', LinkStatus, qos=STATUS_QOS),
     }
 

@@ -28,7 +28,9 @@
     attitude_source: rc          # 'rc' (channel 5 >= 1500 us = vision), 'imu' or 'vision'
     vision_timeout: 0.3          # [s] imu stamp - pose stamp above this: vision stale
     vision_max_disagreement_deg: 15.0   # [deg] vision roll/pitch this far from the IMU: not used
-    vision_agree_s: 0.5          # [s] ... until it agrees again for this long
+    vision_sustained_disagreement_deg: 5.0   # [deg] ... or this far for vision_sustained_s
+    vision_sustained_s: 0.5      # [s]
+    vision_agree_s: 0.5          # [s] ... until it agrees (within 5 deg) again for this long
     rc_timeout: 0.5              # [s] no /rc/in for this long: failsafe
     attitude_timeout: 0.1        # [s] IMU attitude older than this: motors stopped
     imu_sync_timeout: 0.02       # [s] wall: wait this long for the /imu/data of a raw sample

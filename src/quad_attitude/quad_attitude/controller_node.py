@@ -122,6 +122,13 @@ class ControllerNode(Node):
         self.vision_max_disagree = math.radians(f('vision_max_disagreement_deg', 15.0, _desc(
             'vision roll or pitch further than this from the IMU attitude is not used; '
             '0 = no check [deg]', 0.0, 180.0)).value)
+        self.vision_sustained_disagree = math.radians(f(
+            'vision_sustained_disagreement_deg', 5.0, _desc(
+                'vision roll or pitch further than this from the IMU attitude for '
+                'vision_sustained_s is not used either (a filter locked onto a wrong attitude); '
+                '0 = no check [deg]', 0.0, 180.0)).value)
+        self.vision_sustained_s = f('vision_sustained_s', 0.5, _desc(
+            'see vision_sustained_disagreement_deg [s]', 0.0, 10.0)).value
         self.vision_agree_s = f('vision_agree_s', 0.5, _desc(
             'after a disagreement, vision is used again once it agrees for this long [s]',
             0.0, 10.0)).value
@@ -160,6 +167,7 @@ class ControllerNode(Node):
         self.vision_stale = False
         self.vision_disagrees = False
         self.vision_agree_since = None
+        self.vision_apart_since = None  # stamp since which vision is beyond the sustained limit
         self.rc_failsafe = True
         self.last_stamp = None
         self._warned = set()
@@ -349,7 +357,9 @@ class ControllerNode(Node):
         """True while the vision roll/pitch is implausible against the IMU (a diverged filter).
 
         A disagreement starts when vision and IMU roll or pitch differ by more than
-        vision_max_disagreement_deg and ends when they agree for vision_agree_s (stamps).
+        vision_max_disagreement_deg, or by more than vision_sustained_disagreement_deg for
+        vision_sustained_s (stamps), and ends when they agree (within the sustained limit)
+        for vision_agree_s.
         """
         imu = self.att_imu
         if self.vision_max_disagree <= 0.0 or imu is None or \
@@ -357,18 +367,31 @@ class ControllerNode(Node):
             return self.vision_disagrees
         vis = self.att_vision[1]
         diff = max(abs(math.remainder(vis[i] - imu[1][i], 2.0 * math.pi)) for i in (0, 1))
+        sustained = self.vision_sustained_disagree
+        apart = sustained > 0.0 and diff > sustained
+        if not apart:
+            self.vision_apart_since = None
+        elif self.vision_apart_since is None:
+            self.vision_apart_since = t
+        reason = None
         if diff > self.vision_max_disagree:
+            reason = f'> {math.degrees(self.vision_max_disagree):.1f}'
+        elif apart and t - self.vision_apart_since >= self.vision_sustained_s:
+            reason = (f'> {math.degrees(sustained):.1f} for {self.vision_sustained_s} s')
+        if reason is not None:
             self.vision_agree_since = None
             if not self.vision_disagrees:
                 self.vision_disagrees = True
                 self.get_logger().warning(
                     f'vision attitude disagrees with the IMU by {math.degrees(diff):.1f} deg '
-                    f'(> {math.degrees(self.vision_max_disagree):.1f}): falling back to the '
-                    'IMU attitude')
+                    f'({reason}): falling back to the IMU attitude')
         elif self.vision_disagrees:
-            if self.vision_agree_since is None:
+            if apart or diff > self.vision_max_disagree:
+                self.vision_agree_since = None
+            elif self.vision_agree_since is None:
                 self.vision_agree_since = t
-            if t - self.vision_agree_since >= self.vision_agree_s:
+            if self.vision_agree_since is not None and \
+                    t - self.vision_agree_since >= self.vision_agree_s:
                 self.vision_disagrees = False
                 self.get_logger().info('vision attitude agrees with the IMU again: using the '
                                        'vision attitude')
