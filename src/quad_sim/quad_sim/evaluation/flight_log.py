@@ -106,8 +106,10 @@ def read_flight(path, name=None, progress=True):
         log.status = {f: np.array([getattr(m, f) for m in rows['vslam_status']], float)
                       for f in fields}
         log.status['t'] = np.array([_stamp(m) for m in rows['vslam_status']])
-    if rows['controller']:
-        c = rows['controller']
+    # a status published before the controller's first IMU sample carries no flight time
+    # (stamp 0 under use_sim_time before /clock): not part of the flight
+    c = [m for m in rows['controller'] if _stamp(m) > 0.0]
+    if c:
         log.controller = {
             't': np.array([_stamp(m) for m in c]),
             'reference_deg': np.degrees([(m.reference.x, m.reference.y, m.reference.z)
