@@ -117,6 +117,17 @@ def check_values(c, st):
     np.testing.assert_allclose([r.x, r.y, r.z], [0.01, 0.02, -0.03], rtol=1e-6)
 
 
+def settled(value, quiet=0.3, timeout=5.0):
+    """value() once it has not changed for `quiet` seconds (or after `timeout`)."""
+    v, since, deadline = value(), time.monotonic(), time.monotonic() + timeout
+    while time.monotonic() - since < quiet and time.monotonic() < deadline:
+        time.sleep(0.05)
+        v2 = value()
+        if v2 != v:
+            v, since = v2, time.monotonic()
+    return v
+
+
 def check_stamps_and_rate(col, hz, fake, seconds=2.0, stream='RAW_IMU'):
     """The requested rate reaches ROS, on the autopilot's clock, in the ROS time base.
 
@@ -218,8 +229,8 @@ def test_udp_streams_values_vision_ground_and_arm(tmp_path):
             np.testing.assert_allclose([v.roll, v.pitch, v.yaw],
                                        [0, math.radians(-10), math.radians(90)], atol=1e-6)
             assert v.reset_counter == 3 and math.isnan(v.covariance[0])
-            # A pose with NaN is dropped with one warning.
-            n_vis = len(fake.messages('VISION_POSITION_ESTIMATE'))
+            # A pose with NaN is dropped with one warning (counted once the good ones are in).
+            n_vis = settled(lambda: len(fake.messages('VISION_POSITION_ESTIMATE')))
             bad = PoseStamped()
             bad.header.stamp = g.node.get_clock().now().to_msg()
             bad.pose.position.x = float('nan')
