@@ -143,8 +143,6 @@ class VslamNode(Node):
         self.vslam = None
         self.cam_key = None
         self.camera_info = None
-        self.imu_q = None           # latest IMU attitude, w-first
-        self.imu_stamp = None
         self.imu_hist = collections.deque(maxlen=400)  # (stamp, q) of /imu/data, 2 s at 200 Hz
         self.aligned = False
         self._align_at = None       # (frame stamp, filter attitude then, log it): alignment
@@ -191,6 +189,15 @@ class VslamNode(Node):
         self.create_service(Trigger, '~/reset', self._srv_reset)
         self.create_service(Trigger, '~/align_to_imu', self._srv_align)
         self.get_logger().info('vslam_node ready: waiting for /camera/camera_info and images')
+
+    @property
+    def imu_q(self):
+        """Latest /imu/data attitude (w-first), None before the first."""
+        return self.imu_hist[-1][1] if self.imu_hist else None
+
+    @property
+    def imu_stamp(self):
+        return self.imu_hist[-1][0] if self.imu_hist else None
 
     # -- parameters ------------------------------------------------------------------------
     def _make_config(self):
@@ -252,9 +259,7 @@ class VslamNode(Node):
         if not math.isfinite(n) or abs(n - 1.0) > 0.1:
             self._warn_once('imu_bad', f'/imu/data orientation is not a unit quaternion ({n})')
             return
-        self.imu_q = q / n
-        self.imu_stamp = _stamp_s(msg.header.stamp)
-        self.imu_hist.append((self.imu_stamp, self.imu_q))
+        self.imu_hist.append((_stamp_s(msg.header.stamp), q / n))
         if self.first_imu_stamp is None:
             self.first_imu_stamp = self.imu_stamp
         if (self.align_on_start and not self.aligned and self.vslam is not None

@@ -188,8 +188,7 @@ class Player:
                 wait = due - now
                 if wait <= 0:
                     break
-                time.sleep(min(wait, clock_period or wait, 0.05))
-                if not rclpy.ok():
+                if not sleep_unless_shutdown(min(wait, clock_period or wait, 0.05)):
                     return False
             if clock_period is not None:
                 self._publish_clock(ts)
