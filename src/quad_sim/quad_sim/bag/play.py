@@ -148,15 +148,25 @@ class Player:
                 return
         self.node.create_subscription(import_type(types[0]), self.answer, self._on_answer,
                                       QoSProfile(depth=100), raw=True)
-        # The answering node must receive the first trigger message too: wait until it
-        # subscribes (a best-effort message published before the match is simply gone).
+        # The answering node must receive the first messages too (a best-effort message
+        # published before the match is simply gone): wait until it subscribes the trigger,
+        # and until every replayed topic's publisher has matched the subscribers the graph
+        # knows of (e.g. vslam_node's /camera/camera_info, without which a frame is skipped).
         pub = next(self.pubs[c.id] for c in self.conns if c.topic == self.trigger)
         while pub.get_subscription_count() == 0:
             if time.monotonic() > deadline:
                 raise BagError(f'lockstep: nobody subscribes {self.trigger} (waited 10 s)')
             if not sleep_unless_shutdown(0.05):
                 return
+        while self._unmatched() and time.monotonic() < deadline:
+            if not sleep_unless_shutdown(0.05):
+                return
         sleep_unless_shutdown(0.3)  # let the match complete on the subscriber's side too
+
+    def _unmatched(self):
+        """Replayed topics whose publisher has matched fewer subscribers than the graph has."""
+        return [c.topic for c in self.conns if self.pubs[c.id].get_subscription_count()
+                < len(self.node.get_subscriptions_info_by_topic(c.topic))]
 
     def _publish_clock(self, bag_ns):
         # /clock never goes backwards, even when a late message's stamp is behind the pacing.
