@@ -324,3 +324,19 @@ class RosGraph:
 
 def default_qos(depth=10):
     return QoSProfile(depth=depth)
+
+
+def wait_until(pred, timeout=10.0, period=0.05):
+    """Poll `pred` until it is true or `timeout` s have passed; its last value."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if pred():
+            return True
+        time.sleep(period)
+    return bool(pred())
+
+
+def wait_exit(proc, timeout=30.0):
+    """Wait for a Process to exit; its return code, None if still running."""
+    wait_until(lambda: proc.poll() is not None, timeout)
+    return proc.poll()

@@ -5,7 +5,8 @@ import shutil
 import sys
 import time
 
-from harness import RosGraph
+from geometry_msgs.msg import PoseStamped
+from harness import RosGraph, wait_exit
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 import numpy as np
@@ -19,13 +20,6 @@ from sensor_msgs.msg import Image, Imu
 
 FIXTURE = str(pathlib.Path(__file__).parent / 'fixtures' / 'pub_fixture.py')
 TOPICS = ['/imu/data_raw', '/camera/image_raw', '/motors/command']
-
-
-def wait_exit(proc, timeout):
-    deadline = time.monotonic() + timeout
-    while proc.poll() is None and time.monotonic() < deadline:
-        time.sleep(0.05)
-    return proc.poll()
 
 
 def record(g, bag, duration, storage='mcap', extra=()):
@@ -131,7 +125,8 @@ def test_record_play_roundtrip(tmp_path):
             '/motors/command': g.collect('/motors/command', MotorCommand, deep),
         }
         clock = g.collect('/clock', Clock, 100)
-        play = g.start('quad_sim', 'bag_play', bag, '--clock', '--delay', '1.5', '--reliable')
+        play = g.start('quad_sim', 'bag_play', bag, '--clock', '--reliable',
+                       '--wait-for-subscribers')
         assert wait_exit(play, 40) == 0, play.tail()
         for t in TOPICS:
             assert cols[t].wait_for(len(sent[t]), timeout=10.0), (t, len(cols[t]), len(sent[t]))
@@ -225,3 +220,33 @@ def test_bad_bags_give_one_line_errors(tmp_path):
                 lines = [ln for ln in res.stderr.strip().splitlines() if ln.strip()]
                 assert 'Traceback' not in res.stderr, res.stderr
                 assert lines and str(bag) in lines[-1], res.stderr
+
+
+def test_lockstep_waits_for_every_answer_and_resends_the_first(tmp_path):
+    """--lockstep TRIGGER:ANSWER: every frame is answered before the replay goes on; the
+    first, lost to its receiver (here: ignored once), is sent again until answered."""
+    bag = tmp_path / 'flight'
+    with RosGraph(tmp_path) as g:
+        _, log = record(g, bag, 1.5)
+        frames = log['/camera/image_raw']['seq']
+        answer = g.publisher('/test/answer', PoseStamped, QoSProfile(depth=100))
+        answered, seen = [], []
+
+        def on_frame(msg):
+            seen.append(msg.header.stamp.sec)
+            if len(seen) == 1:
+                return                  # the first frame "lost"
+            reply = PoseStamped()
+            reply.header.stamp = msg.header.stamp
+            answered.append(msg.header.stamp.sec)
+            answer.publish(reply)
+        g.node.create_subscription(Image, '/camera/image_raw', on_frame, QoSProfile(
+            depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
+        play = g.start('quad_sim', 'bag_play', bag, '--lockstep',
+                       '/camera/image_raw:/test/answer', '--lockstep-timeout', '5')
+        assert wait_exit(play, 60) == 0, play.tail()
+        out = play.output()
+        assert '0 lockstep timeouts' in out, out
+        assert 'first trigger sent' in out, out
+        assert answered == frames
+        assert seen[0] == seen[1] == frames[0]

@@ -75,13 +75,16 @@ def test_vision_hold_control(runs):
 
 
 def test_replay_reproduces_estimates(runs):
-    run_script([str(ROOT / 'scripts' / 'replay.sh'), str(runs / 'hand_moved' / 'bag'),
-                '--out', str(runs)], timeout=600)
+    res = run_script([str(ROOT / 'scripts' / 'replay.sh'), str(runs / 'hand_moved' / 'bag'),
+                      '--out', str(runs)], timeout=600)
     exps = report(runs)
     live = exps['hand_moved']['estimators']
     replay = exps['hand_moved_replay']['estimators']
     # Every frame processed again (bag_play in lockstep with V-SLAM), every IMU sample used.
-    assert replay['vslam']['samples'] == live['vslam']['samples']
+    logs = runs / 'hand_moved_replay' / 'logs'
+    why = [ln for ln in (res.stdout + res.stderr).splitlines() if 'bag_play' in ln][-3:] + \
+        (logs / 'vslam_node.log').read_text().splitlines()[-12:]
+    assert replay['vslam']['samples'] == live['vslam']['samples'], '\n'.join(why)
     assert abs(replay['dcm']['samples'] - live['dcm']['samples']) <= 2
     for est, tol in (('vslam', 0.1), ('dcm', 0.1)):
         for axis in ('roll', 'pitch', 'yaw'):

@@ -10,25 +10,18 @@ import shutil
 import sqlite3
 import time
 
-from harness import RosGraph
+from harness import RosGraph, wait_exit, wait_until
 import numpy as np
 import pytest
 from quad_interfaces.msg import VslamStatus
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, SetParameters
-from rclpy.qos import qos_profile_sensor_data
+from rclpy.qos import qos_profile_sensor_data, QoSProfile
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import get_types_from_msg, get_typestore, Stores
 from sensor_msgs.msg import CameraInfo, Image
 
 DESK = '/work/shared/data/monoslam_desk'
-
-
-def wait_exit(proc, timeout=30.0):
-    deadline = time.monotonic() + timeout
-    while proc.poll() is None and time.monotonic() < deadline:
-        time.sleep(0.05)
-    return proc.poll()
 
 
 def last_line(proc):
@@ -227,13 +220,18 @@ def test_bag_with_unknown_message_type(tmp_path):
         info = g.run('quad_sim', 'bag_info', bag)
         assert info.returncode == 0, info.stderr
         assert WIDGET in info.stdout and '/acme/widget' in info.stdout
-        imu = g.collect('/imu/data_raw', Imu, qos=qos_profile_sensor_data)
-        play = g.start('quad_sim', 'bag_play', bag, '--delay', '3.0')
+        play = g.start('quad_sim', 'bag_play', bag, '--wait-for-subscribers')
+        # It holds the replay until the topic has a subscriber (and says so after 2 s) ...
+        assert wait_until(lambda: 'waiting for subscribers on /imu/data_raw' in play.output(),
+                          20.0), play.tail()
+        assert play.poll() is None
+        # ... then plays it whole: reliable (the bag has no QoS recorded), so none is lost.
+        imu = g.collect('/imu/data_raw', Imu, qos=QoSProfile(depth=100))
         assert wait_exit(play, 40.0) == 0, play.tail()
         out = play.output()
         assert out.count(f'message type {WIDGET} is not installed; topic skipped') == 1, out
         assert 'Traceback' not in out
-        assert imu.wait_for(40, timeout=5.0), len(imu)   # the known topic is replayed
+        assert imu.wait_for(50, timeout=5.0), len(imu)   # the known topic is replayed, whole
 
 
 def test_corrupt_sqlite_and_missing_storage(tmp_path):

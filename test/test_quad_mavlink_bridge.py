@@ -16,7 +16,7 @@ import time
 import tty
 
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
-from harness import RosGraph
+from harness import RosGraph, wait_until
 import numpy as np
 from pymavlink import mavutil
 from quad_interfaces.msg import LinkStatus, MotorCommand, RcChannels, VslamStatus
@@ -43,15 +43,6 @@ EXPECTED_INTERVALS_US = {
     mav.MAVLINK_MSG_ID_RC_CHANNELS: 100000.0,
     mav.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: 100000.0,
 }
-
-
-def wait_until(pred, timeout=10.0, period=0.05):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if pred():
-            return True
-        time.sleep(period)
-    return bool(pred())
 
 
 def last(col):
@@ -214,9 +205,11 @@ def test_udp_streams_values_vision_ground_and_arm(tmp_path):
             # ENU yaw 0 (nose east), pitch nose-down 10 deg (FLU +y rotation), at
             # (east 1, north 2, up 3): NED (2, 1, -3), roll 0, pitch -10 deg, yaw +90 deg.
             q = Rotation.from_euler('y', 10, degrees=True).as_quat()
+            stamps = []
             for _ in range(15):
                 msg = PoseStamped()
                 msg.header.stamp = g.node.get_clock().now().to_msg()
+                stamps.append(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
                 msg.header.frame_id = 'map'
                 msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = 1.0, 2.0, 3.0
                 o = msg.pose.orientation
@@ -241,8 +234,12 @@ def test_udp_streams_values_vision_ground_and_arm(tmp_path):
             time.sleep(0.2)
             assert len(fake.messages('VISION_POSITION_ESTIMATE')) == n_vis
             assert bridge.output().count('non-finite') == 1
-            # usec is the stamp in the autopilot's boot time (sync within 30 ms).
-            assert abs(v.usec * 1e-6 - fake.boot_us(t_rx) * 1e-6) < 0.03
+            # usec is the pose's stamp in the autopilot's boot time: within 15 ms (half the
+            # spacing of the poses) of the boot time of one of the stamps sent, and not after
+            # the message arrived.
+            sync_err = min(abs(v.usec - fake.boot_us(s)) for s in stamps) * 1e-6
+            assert sync_err < 0.015, sync_err
+            assert v.usec <= fake.boot_us(t_rx) + 5000
 
             # With /vslam/pose_cov the covariance goes along (east var 1 -> y, north 2 -> x).
             pub_cov = g.publisher('/vslam/pose_cov', PoseWithCovarianceStamped)

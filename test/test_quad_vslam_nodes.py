@@ -149,22 +149,36 @@ def test_bad_frames_are_skipped(tmp_path):
                 time.sleep(0.02)
             img_pub.publish(img)
             time.sleep(0.1)
-        for _ in range(3):                                    # no camera info yet
-            send(_img(clock.now().to_msg()), info=False)
-        send(_img(clock.now().to_msg(), enc='yuv422'))        # unsupported encoding
-        send(_img(clock.now().to_msg(), w=160, h=120))        # size differs from info
+        # No camera info yet: frames are kept. (Sent until the node says it got one, as the
+        # first may arrive before its subscription has matched ours; then three more.)
+        early = []
+        while 'before a valid /camera/camera_info' not in vs.output() and len(early) < 50:
+            early.append(clock.now().to_msg())
+            send(_img(early[-1]), info=False)
+        for _ in range(3):
+            early.append(clock.now().to_msg())
+            send(_img(early[-1]), info=False)
         assert len(status) == 0
+        send(_img(clock.now().to_msg(), enc='yuv422'))        # unsupported encoding
+        # Its camera info came first, and with it the kept frames were processed, in order:
+        # all that arrived (at least the last three), which is what the node reports.
+        assert status.wait_for(3, timeout=5.0), vs.tail()
+        got = [m.header.stamp for m in status.msgs]
+        assert 3 <= len(got) <= len(early) and got == early[-len(got):]
+        assert f'{len(got)} frame(s) received before the camera info processed with it' \
+            in vs.output()
+        send(_img(clock.now().to_msg(), w=160, h=120))        # size differs from info
         good = clock.now().to_msg()
         send(_img(good))
-        assert status.wait_for(1, timeout=5.0), vs.tail()
+        assert status.wait_for(len(got) + 1, timeout=5.0), vs.tail()
         send(_img(good))                                      # same stamp again
         older = clock.now().to_msg()
         older.sec -= 5
         send(_img(older))                                     # stamp going backwards
         send(_img(clock.now().to_msg(), enc='rgb8'))          # converted, processed
-        assert status.wait_for(2, timeout=5.0)
+        assert status.wait_for(len(got) + 2, timeout=5.0)
         time.sleep(0.3)
-        assert len(status) == 2
+        assert len(status) == len(got) + 2
         g.assert_running(vs)
         out = vs.output()
         for text in ('before a valid /camera/camera_info', 'unsupported image encoding',

@@ -98,6 +98,8 @@ def _descriptor(desc, rng):
 
 class VslamNode(Node):
     IMU_STALL_S = 0.2     # gyro model: frames wait at most this much stamp time for the IMU
+    EARLY_FRAMES = 30     # frames kept for the first camera info (its subscription may match
+    EARLY_SPAN_S = 1.0    # after the image's): at most this many, within this of its stamp [s]
 
     def __init__(self):
         super().__init__('vslam_node')
@@ -150,7 +152,7 @@ class VslamNode(Node):
         self.last_stamp = None
         self.period = None
         self.last_seq = None
-        self._pending = None
+        self._early = collections.deque()   # (image, message info) before any camera info
         self.frames_dropped = 0
         self.frames = 0
         self.resets = 0
@@ -246,9 +248,20 @@ class VslamNode(Node):
         if self.imu_q is not None and self.align_on_start and self.align_delay <= 0.0:
             self.vslam.reset(self.imu_q)
             self.aligned = True
-        pending, self._pending = self._pending, None
-        if first and pending is not None and pending[0].header.stamp == msg.header.stamp:
-            self._on_image(*pending)      # the image that arrived just before its info
+        early, self._early = self._early, collections.deque()
+        if first and early:
+            # Frames that arrived before the first camera info: processed with it (the same
+            # camera), so a late match of the camera info subscription loses no frame.
+            t_info = _stamp_s(msg.header.stamp)
+            use = [f for f in early if abs(_stamp_s(f[0].header.stamp) - t_info)
+                   <= self.EARLY_SPAN_S]
+            self.frames_dropped += len(early) - len(use)
+            self.get_logger().info(f'{len(use)} frame(s) received before the camera info '
+                                   f'processed with it' + (f', {len(early) - len(use)} older '
+                                                           'dropped' if len(use) < len(early)
+                                                           else ''))
+            for frame in use:
+                self._on_image(*frame)
 
     def _on_imu(self, msg):
         if msg.orientation_covariance[0] < 0:
@@ -343,10 +356,16 @@ class VslamNode(Node):
     def _on_image(self, msg, info):
         t_wall0 = time.perf_counter()
         if self.vslam is None:
-            # kept: its camera info (same stamp) may still be on the way
-            self._pending = (msg, info)
+            # kept for the first camera info (the newest EARLY_FRAMES; a frame sent again
+            # only once)
+            if self._early and self._early[-1][0].header.stamp == msg.header.stamp:
+                return
+            if len(self._early) == self.EARLY_FRAMES:
+                self._early.popleft()
+                self.frames_dropped += 1
+            self._early.append((msg, info))
             self._warn_once('noinfo', 'image received before a valid /camera/camera_info: '
-                                      'frame skipped')
+                                      f'kept (up to {self.EARLY_FRAMES} frames) for it')
             return
         t = _stamp_s(msg.header.stamp)
         try:

@@ -1,8 +1,8 @@
 """bag_play: publish a recorded bag with its timing and QoS, like `ros2 bag play`.
 
     bag_play DIR [--rate R] [--start S] [--topics T ...] [--exclude T ...] [--loop]
-             [--clock [HZ]] [--delay S] [--lockstep TRIGGER:ANSWER] [--reliable]
-             [--ros-args ...]
+             [--clock [HZ]] [--delay S] [--wait-for-subscribers] [--lockstep TRIGGER:ANSWER]
+             [--reliable] [--ros-args ...]
 
 Serialized messages are published as they are (no decoding) on publishers created with the
 QoS recorded in the bag. With --clock, /clock carries the bag time (for use_sim_time).
@@ -26,6 +26,9 @@ from .common import BagError, iter_messages, open_reader, qos_names
 
 
 RELIABLE_DEPTH = 2000  # [messages] publisher queue with --reliable (10 s of 200 Hz IMU)
+SUBSCRIBER_SETTLE_S = 0.3  # [s] after our publisher matched, for the subscriber to match it
+FIRST_RESEND_S = 0.5  # [s] lockstep: the first trigger is sent again this often until answered
+FIRST_WAIT_S = 10.0   # [s] lockstep: wait this long for the first answer
 
 
 def publisher_qos(conn, reliable=False):
@@ -79,6 +82,9 @@ def parse_args(argv):
                    metavar='HZ', help='publish /clock at HZ (default 100) with the bag time')
     p.add_argument('-d', '--delay', type=float, default=0.0,
                    help='wait S wall seconds after creating publishers (discovery)')
+    p.add_argument('-w', '--wait-for-subscribers', action='store_true',
+                   help='before playing, wait until every replayed topic has a subscriber '
+                        '(a message published before the match is lost to it)')
     p.add_argument('--quiet', action='store_true', help='no progress line')
     p.add_argument('--reliable', action='store_true',
                    help='publish every topic reliable with a deep queue, whatever was recorded')
@@ -127,6 +133,8 @@ class Player:
         self.trigger = self.answer = None
         self.answered = set()
         self.timeouts = 0
+        self.answers = 0
+        self.resent = 0     # first triggers sent again while no answer had come
         if args.lockstep:
             self._setup_lockstep(args.lockstep)
 
@@ -161,7 +169,26 @@ class Player:
         while self._unmatched() and time.monotonic() < deadline:
             if not sleep_unless_shutdown(0.05):
                 return
-        sleep_unless_shutdown(0.3)  # let the match complete on the subscriber's side too
+        sleep_unless_shutdown(SUBSCRIBER_SETTLE_S)
+
+    def wait_for_subscribers(self):
+        """Block until every replayed topic's publisher has matched a subscriber (--wait-for-
+        subscribers); False if a shutdown signal came first."""
+        t0 = time.monotonic()
+        logged = False
+        while True:
+            waiting = [c.topic for c in self.conns
+                       if self.pubs[c.id].get_subscription_count() == 0]
+            if not waiting:
+                break
+            if not logged and time.monotonic() - t0 > 2.0:
+                logged = True
+                self.node.get_logger().info(f'waiting for subscribers on {" ".join(waiting)}')
+            if not sleep_unless_shutdown(0.02):
+                return False
+        # Our publisher has matched; give the subscriber's side time to match us as well (a
+        # best-effort reader drops samples of a writer it does not know yet).
+        return sleep_unless_shutdown(SUBSCRIBER_SETTLE_S)
 
     def _unmatched(self):
         """Replayed topics whose publisher has matched fewer subscribers than the graph has."""
@@ -206,7 +233,7 @@ class Player:
             self.published += 1
             if conn.topic == self.trigger:
                 # Lockstep: the pacing clock stands still while the answer is awaited.
-                waited = self._await_answer(header_stamp_ns(data))
+                waited = self._await_answer(header_stamp_ns(data), self.pubs[conn.id], data)
                 t0_wall += waited
                 next_clock += waited
             frac = (ts - self.start_ns) / span
@@ -220,15 +247,29 @@ class Player:
             sys.stderr.write(f'{chr(13) if tty else ""}[bag_play] 100.0 %  '
                              f'{self.published} msgs published'
                              + (f', {self.timeouts} lockstep timeouts' if self.trigger else '')
+                             + (f', first trigger sent {self.resent} more times' if self.resent
+                                else '')
                              + '\n')
         return True
 
-    def _await_answer(self, stamp_ns):
-        """Spin until the answer topic carries stamp_ns (or the timeout); returns wall s."""
-        t0 = time.monotonic()
+    def _await_answer(self, stamp_ns, pub, data):
+        """Spin until the answer topic carries stamp_ns (or the timeout); returns wall s.
+
+        Until the first answer has come, the trigger is sent again every FIRST_RESEND_S (up to
+        FIRST_WAIT_S): the answering node's subscription may match ours only after the first
+        one was published, and a best-effort message sent before that is lost to it."""
+        t0 = t_sent = time.monotonic()
+        timeout = self.args.lockstep_timeout if self.answers else max(
+            self.args.lockstep_timeout, FIRST_WAIT_S)
         while stamp_ns not in self.answered:
             rclpy.spin_once(self.node, timeout_sec=0.002)
-            if time.monotonic() - t0 > self.args.lockstep_timeout:
+            now = time.monotonic()
+            if not self.answers and now - t_sent > FIRST_RESEND_S and now - t0 < timeout:
+                pub.publish(data)
+                t_sent = now
+                self.resent += 1
+                continue
+            if now - t0 > timeout:
                 self.timeouts += 1
                 if self.timeouts == 1:
                     self.node.get_logger().warning(
@@ -240,6 +281,7 @@ class Player:
         return time.monotonic() - t0
 
     def _on_answer(self, data):
+        self.answers += 1
         self.answered.add(header_stamp_ns(data))
 
 
@@ -256,7 +298,8 @@ def main(argv=None):
     code = 0
     try:
         player = Player(node, reader, args)
-        if sleep_unless_shutdown(args.delay):
+        ready = player.wait_for_subscribers() if args.wait_for_subscribers else rclpy.ok()
+        if ready and sleep_unless_shutdown(args.delay):
             while player.play_once() and args.loop:
                 pass
             # Let reliable subscribers fetch the last samples before the publishers go away.
