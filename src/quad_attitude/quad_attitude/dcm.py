@@ -264,6 +264,18 @@ def sample_problem(gyro, accel, mag=None, gyro_limit=GYRO_LIMIT, accel_limit=ACC
     return None
 
 
+def sample_before(samples, t, max_age):
+    """The newest (stamp, value) of `samples` stamped strictly before `t` and at most
+    `max_age` older, else None. Strictly before: a magnetometer sample stamped like the IMU
+    sample may still be on its way, and using it only when it happens to be here first would
+    make the estimate depend on arrival order (on machine load)."""
+    best = None
+    for s in samples:
+        if t - max_age <= s[0] < t and (best is None or s[0] > best[0]):
+            best = s
+    return best
+
+
 # -- helpers ------------------------------------------------------------------------------
 
 def matrix(state: DcmState) -> np.ndarray:

@@ -8,6 +8,7 @@ The attitude is initialised from the mean of the first ``init_average`` seconds 
 accelerometer + magnetometer samples (tilt and heading), or from the accelerometer alone
 (yaw = 0) if no magnetometer sample arrived within ``init_mag_wait`` seconds of stamp time.
 """
+import collections
 import math
 import sys
 
@@ -73,7 +74,9 @@ class DcmNode(Node):
         self.state = None
         self.last_t = None
         self.first_t = None
-        self.mag = None         # (t, (x, y, z))
+        # (t, (x, y, z)) of the last 0.5 s of /imu/mag at 100 Hz; each IMU sample takes the
+        # newest stamped before it (dcm.sample_before), whatever the arrival order
+        self.mags = collections.deque(maxlen=50)
         self._warned = set()
         self._gap_logged = None     # (stamp, gap) of the last gap warning [s]
         self.pub = self.create_publisher(Imu, '/imu/data', qos_profile_sensor_data)
@@ -97,13 +100,7 @@ class DcmNode(Node):
         if problem:
             self.warn_once('mag:' + problem, f'/imu/mag: {problem}; sample dropped')
             return
-        self.mag = (cv.stamp_to_sec(msg.header.stamp), m)
-
-    def _mag_for(self, t):
-        if self.mag is None:
-            return None
-        tm, m = self.mag
-        return m if abs(t - tm) <= self.mag_timeout else None
+        self.mags.append((cv.stamp_to_sec(msg.header.stamp), m))
 
     def on_imu(self, msg: Imu):
         t = cv.stamp_to_sec(msg.header.stamp)
@@ -113,9 +110,10 @@ class DcmNode(Node):
         if problem:
             self.warn_once('imu:' + problem, f'/imu/data_raw: {problem}; sample dropped')
             return
-        mag = self._mag_for(t)
+        mag_sample = dcm.sample_before(self.mags, t, self.mag_timeout)
+        mag = mag_sample[1] if mag_sample else None
         if self.state is None:
-            self._initialise(t, accel, mag, msg)
+            self._initialise(t, accel, mag_sample, msg)
             return
         dt = t - self.last_t
         if dt <= 0.0:
@@ -125,7 +123,7 @@ class DcmNode(Node):
                     're-initialising the attitude')
                 self.state = None
                 self.first_t = None
-                self._initialise(t, accel, mag, msg)
+                self._initialise(t, accel, mag_sample, msg)
                 return
             kind = 'repeated' if dt == 0.0 else 'backwards'
             self.warn_once('imu:' + kind, f'/imu/data_raw: {kind} stamp ({dt * 1e3:.3f} ms); '
@@ -146,15 +144,15 @@ class DcmNode(Node):
         self.state = dcm.update(self.state, gyro, accel, mag, dt, self.params)
         self.pub.publish(cv.imu_estimate_msg(msg, self.state, self.cov))
 
-    def _initialise(self, t, accel, mag, msg):
+    def _initialise(self, t, accel, mag_sample, msg):
         if self.first_t is None:
             self.first_t = t
             self._init_acc, self._init_mag = [], {}
         # Average the first init_average seconds of samples: one noisy sample would start
         # the estimate a degree or more off in tilt and heading.
         self._init_acc.append(accel)
-        if mag is not None:
-            self._init_mag[self.mag[0]] = mag
+        if mag_sample is not None:
+            self._init_mag[mag_sample[0]] = mag_sample[1]
         if t - self.first_t < self.init_average:
             return
         if not self._init_mag and self.params.use_mag and t - self.first_t < self.init_mag_wait:

@@ -171,3 +171,13 @@ def test_quaternion_round_trip():
     # 90 deg about z: x, y, z, w order
     q = dcm.quat_from_matrix(dcm.matrix_from_euler(0, 0, math.pi / 2))
     np.testing.assert_allclose(q, [0, 0, math.sqrt(0.5), math.sqrt(0.5)], atol=1e-12)
+
+
+def test_sample_before_takes_the_newest_stamped_before_whatever_the_order():
+    samples = [(0.30, 'c'), (0.10, 'a'), (0.20, 'b'), (0.40, 'same stamp as the IMU')]
+    assert dcm.sample_before(samples, 0.40, 0.5) == (0.30, 'c')      # not the equal stamp
+    assert dcm.sample_before(samples, 0.25, 0.5) == (0.20, 'b')      # arrival order ignored
+    assert dcm.sample_before(samples, 0.10, 0.5) is None             # nothing before
+    assert dcm.sample_before(samples, 0.85, 0.5) == (0.40, 'same stamp as the IMU')
+    assert dcm.sample_before(samples, 1.00, 0.5) is None             # all too old
+    assert dcm.sample_before([], 1.0, 0.5) is None

@@ -259,12 +259,13 @@ class Player:
         FIRST_WAIT_S): the answering node's subscription may match ours only after the first
         one was published, and a best-effort message sent before that is lost to it."""
         t0 = t_sent = time.monotonic()
-        timeout = self.args.lockstep_timeout if self.answers else max(
-            self.args.lockstep_timeout, FIRST_WAIT_S)
+        first = self.answers == 0 and self.timeouts == 0
+        timeout = max(self.args.lockstep_timeout, FIRST_WAIT_S) if first else \
+            self.args.lockstep_timeout
         while stamp_ns not in self.answered:
             rclpy.spin_once(self.node, timeout_sec=0.002)
             now = time.monotonic()
-            if not self.answers and now - t_sent > FIRST_RESEND_S and now - t0 < timeout:
+            if first and now - t_sent > FIRST_RESEND_S and now - t0 < timeout:
                 pub.publish(data)
                 t_sent = now
                 self.resent += 1
