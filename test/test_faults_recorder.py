@@ -32,10 +32,12 @@ def read_stamps(bag):
     store.register(get_types_from_msg((MSG_DIR / 'MotorCommand.msg').read_text(),
                                       'quad_interfaces/msg/MotorCommand'))
     out = {t: [] for t in TOPICS}
+    last_write = 0
     with AnyReader([pathlib.Path(bag)], default_typestore=store) as r:
-        for conn, _, raw in r.messages():
+        for conn, log_ns, raw in r.messages():
             out[conn.topic].append(round(t_of(r.deserialize(raw, conn.msgtype)), 6))
-    return out
+            last_write = max(last_write, log_ns)
+    return out, last_write * 1e-9
 
 
 def test_recorder_sigkill_mid_flight(tmp_path):
@@ -57,9 +59,8 @@ def test_recorder_sigkill_mid_flight(tmp_path):
             'scenario_file': 'scenario_vision_hold.yaml', 'start_subscribers': 4})
         gt = cols['/sim/ground_truth']
         assert gt.wait_for(200 * 6, timeout=60.0), sim.tail()   # 6 s into the flight
-        g.kill(rec)
-        killed = time.monotonic()
-        t_kill = t_of(gt.msgs[-1])
+        g.kill(rec)            # returns once the process is gone
+        killed, killed_wall = time.monotonic(), time.time()
         # the flight goes on without the recorder; a new recorder can join it
         rec2 = g.start('quad_sim', 'bag_record', '-o', tmp_path / 'second', *TOPICS[:2],
                        name='bag_record_2')
@@ -79,7 +80,7 @@ def test_recorder_sigkill_mid_flight(tmp_path):
         assert fixed.returncode == 0, fixed.stderr
         second = g.run('quad_sim', 'bag_info', '--json', tmp_path / 'second')
         assert second.returncode == 0, second.stderr + rec2.output()
-        got = read_stamps(bag)
+        got, last_write = read_stamps(bag)
         for topic, col in cols.items():
             before = [round(t_of(m), 6) for m, w in zip(col.msgs, col.times)
                       if w < killed - 1.0]
@@ -89,16 +90,14 @@ def test_recorder_sigkill_mid_flight(tmp_path):
                 assert len(missing) <= 0.01 * len(before), (topic, len(missing))
             else:
                 assert not missing, (topic, missing[:5], len(missing))
-        # what the repaired bag holds ends at most 1 s (sim ~ wall time here) before the kill
-        last = max(got['/sim/ground_truth'])
-        lost_s = t_kill - last
+        # The repaired bag ends at most 1 s before the kill: the newest receive time it holds
+        # (the recorder's system clock) against the wall time the recorder was gone.
+        lost_s = killed_wall - last_write
         # images: contiguous at 60 Hz up to the end of the repaired bag
         img = np.array(sorted(got['/camera/image_raw']))
         gaps = np.diff(img)
-        print(f'recorder SIGKILL at sim {t_kill:.2f} s: repaired bag ends {lost_s:.3f} s '
-              f'before the kill; {sum(len(v) for v in got.values())} messages recovered; '
+        print(f'recorder SIGKILL: repaired bag ends {lost_s:.3f} s before the kill; '
+              f'{sum(len(v) for v in got.values())} messages recovered; '
               f'images {len(img)}, largest gap {gaps.max() * 1e3:.1f} ms')
-        # (t_kill is the newest ground truth this test process had when it killed the
-        # recorder; on a loaded machine the recorder can be ahead of it: lost_s < 0)
-        assert -0.5 <= lost_s <= 1.0, lost_s
+        assert 0.0 <= lost_s <= 1.0, lost_s
         assert len(img) > 60 * 4 and gaps.max() < 3.5 / 60.0

@@ -59,7 +59,10 @@ def run_sim(tmp_path, seed, camera=True):
         proc = g.start('quad_sim', 'sim_node', params={
             'time_mode': 'lockstep', 'rig': 'gimbal', 'seed': seed, 'duration': DURATION,
             'camera_enabled': camera, 'lockstep_timeout': 5.0,
-            'scenario_file': 'scenario_imu_hold.yaml'})
+            'scenario_file': 'scenario_imu_hold.yaml',
+            # the two /imu/data_raw subscriptions above (and the ground truth one) matched
+            # before the first tick: a reliable message published before that is lost
+            'start_subscribers': 2})
         proc.popen.wait(90.0)
         out = proc.output()
         code = g.stop(proc)
