@@ -60,7 +60,17 @@ start bag_record quad_sim bag_record -o "$RUN/bag" --zstd --all -x /rosout /para
   /camera/image_raw /vslam/debug_image --ros-args -p use_sim_time:=true
 start dcm_node quad_attitude dcm_node --ros-args --params-file "$PARAMS"
 start vslam_node quad_vslam vslam_node --ros-args --params-file "$PARAMS"
-sleep 2.0
+# The recorder must have subscribed the estimators' outputs before the first frame (a reliable
+# message published before the match is lost to it): wait for its log lines.
+for _ in $(seq 300); do
+  grep -q 'subscribed /vslam/pose ' "$RUN/logs/bag_record.log" 2>/dev/null \
+    && grep -q 'subscribed /vslam/status ' "$RUN/logs/bag_record.log" \
+    && grep -q 'subscribed /imu/data ' "$RUN/logs/bag_record.log" && break
+  sleep 0.1
+done
+grep -q 'subscribed /vslam/pose ' "$RUN/logs/bag_record.log" \
+  || echo "replay: warning: bag_record has not subscribed /vslam/pose after 30 s" >&2
+sleep 1.0
 echo "replay: playing $BAG at rate $RATE"
 "$ROOT/scripts/ros2run" quad_sim bag_play "$BAG" --rate "$RATE" --clock --delay 1.0 \
   --lockstep /camera/image_raw:/vslam/status --exclude /clock /imu/data /vslam/pose /vslam/pose_cov /vslam/status /vslam/map \

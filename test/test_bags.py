@@ -248,5 +248,7 @@ def test_lockstep_waits_for_every_answer_and_resends_the_first(tmp_path):
         out = play.output()
         assert '0 lockstep timeouts' in out, out
         assert 'first trigger sent' in out, out
-        assert answered == frames
+        # every frame answered, in order (frame 0 may be answered twice: an answer that
+        # reached bag_play after its next re-send)
+        assert list(dict.fromkeys(answered)) == frames
         assert seen[0] == seen[1] == frames[0]

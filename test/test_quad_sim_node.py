@@ -113,7 +113,8 @@ def test_lockstep_is_deterministic_and_topics_follow_the_contract(tmp_path):
     acc = np.array([[m.linear_acceleration.x, m.linear_acceleration.y,
                      m.linear_acceleration.z] for m in imu[:50]])
     assert abs(acc[:, 2].mean() - 9.81) < 0.3          # +g up, level and still on the gimbal
-    stamps = [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in imu]
+    # (an unanswered sample is re-sent with its stamp: the spacing of distinct stamps)
+    stamps = sorted({m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in imu})
     assert stamps[0] >= 1000.0 and np.allclose(np.diff(stamps)[:50], 0.005, atol=1e-6)
     assert a['mag'].msgs[0].header.frame_id == 'base_link'
     f = a['mag'].msgs[0].magnetic_field
@@ -160,10 +161,12 @@ def test_lockstep_vision_waits_for_each_frame_and_times_out_once(tmp_path):
 
         g.node.create_subscription(Image, '/camera/image_raw', on_image, qos_profile_sensor_data)
         gt = g.collect('/sim/ground_truth', Odometry, qos=QoSProfile(depth=200))
+        g.collect('/imu/data_raw', Imu, qos=qos_profile_sensor_data)
         proc = g.start('quad_sim', 'sim_node', params={
             'time_mode': 'lockstep', 'lockstep_wait_command': False, 'lockstep_vision': True,
             'vision_delay': delay, 'lockstep_timeout': timeout, 'duration': 1.0, 'rig': 'gimbal',
-            'scenario_file': 'scenario_hand_moved.yaml'})
+            'scenario_file': 'scenario_hand_moved.yaml',
+            'start_subscribers': 1})    # the IMU collector, and the ground truth's, matched
         proc.popen.wait(60.0)
         out = proc.output()
         assert g.stop(proc) == 0, out
