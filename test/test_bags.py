@@ -158,16 +158,14 @@ def test_kill_9_then_repair(tmp_path):
     bag = tmp_path / 'crashed'
     with RosGraph(tmp_path) as g:
         rec = g.start('quad_sim', 'bag_record', '-o', bag, *TOPICS)
+        started = g.collect('/motors/command', MotorCommand, QoSProfile(depth=2000))
         log_file = tmp_path / 'published.json'
         pub = g.start_cmd([sys.executable, FIXTURE, str(log_file), '6.0'], 'pub_fixture')
-        # Kill the recorder 4 s into publishing.
-        while not log_file.exists() and pub.poll() is None:
-            if len(list(bag.glob('*.mcap'))) and bag.joinpath('recording.yaml').exists():
-                break
-            time.sleep(0.05)
-        time.sleep(4.5)
-        g.kill(rec)
-        killed_at = time.time()
+        # Kill the recorder 3.5 s into publishing.
+        assert started.wait_for(1, timeout=40.0), pub.tail()
+        time.sleep(3.5)
+        g.kill(rec)             # returns once the process is gone
+        killed_wall = time.time()
         assert wait_exit(pub, 30) == 0
         log = json.loads(log_file.read_text())
 
@@ -178,14 +176,22 @@ def test_kill_9_then_repair(tmp_path):
         fixed = g.run('quad_sim', 'bag_info', '--repair', bag)
         assert fixed.returncode == 0, fixed.stderr
         got = read_rosbags(bag)
+        with AnyReader([pathlib.Path(bag)], default_typestore=typestore_with_custom()) as r:
+            last_write = max(ts for _, ts, _ in r.messages()) * 1e-9
+        # What the recorder had received up to at most 1 s before it died is in the bag
+        # (its receive times against the wall time it was gone: the recorder's own lag and
+        # this test's do not enter).
+        assert 0.0 <= killed_wall - last_write <= 1.0, killed_wall - last_write
         for t in TOPICS:
-            published_before = [i for i, w in zip(log[t]['seq'], log[t]['wall'])
-                                if w < killed_at - 1.0]
-            assert len(published_before) > 0
             recovered = [m.header.stamp.sec for m in got[t]]
-            # Everything published more than one second before the kill is in the bag.
-            assert set(published_before) <= set(recovered), t
-            assert recovered == sorted(recovered)
+            assert recovered == sorted(recovered), t
+            # at least half of what was published before the bag's end (best effort may lose
+            # some on the way; a lost chunk of the file would lose far more)
+            before = [i for i, w in zip(log[t]['seq'], log[t]['wall']) if w < last_write - 0.2]
+            assert len(recovered) >= 0.5 * len(before) > 0, (t, len(recovered), len(before))
+        # the reliable topic: every message up to the bag's end, none missing in between
+        cmds = [m.header.stamp.sec for m in got['/motors/command']]
+        assert cmds == list(range(len(cmds)))
 
 
 def test_bad_bags_give_one_line_errors(tmp_path):

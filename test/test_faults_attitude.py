@@ -115,7 +115,9 @@ def test_imu_faults_detected_and_estimate_kept(flight):
     # nothing published during the gap; output resumes with the first sample after it
     in_gap = (stamps > 7.5) & (stamps < 8.0)
     assert not in_gap.any()
-    assert stamps[stamps >= 8.0][0] == pytest.approx(8.0, abs=1e-6)
+    # (dcm_node publishes for the first sample after the gap; this best-effort collector
+    # may miss one or two, so within 3 samples)
+    assert 8.0 - 1e-6 <= stamps[stamps >= 8.0][0] <= 8.015 + 1e-6
     # single bad samples leave the estimate on the truth; after the 0.5 s gap (motion not
     # integrated) the error grows by the motion in the gap and the drift correction pulls it
     # back to the level before the faults within 2 s

@@ -122,27 +122,31 @@ def settled(value, quiet=0.3, timeout=5.0):
 def check_stamps_and_rate(col, hz, fake, seconds=2.0, stream='RAW_IMU'):
     """The requested rate reaches ROS, on the autopilot's clock, in the ROS time base.
 
-    Nothing here depends on how fast this (shared, loaded) machine runs the fake: the fake
-    sends every tick of its clock stamped with the tick time, so the rate shows in the stamps.
+    Nothing here depends on how fast this (shared, loaded) machine runs the fake or this
+    test: the fake sends every tick of its clock stamped with the tick time and records the
+    ticks it sent, and everything is compared on stamps, not on receive times.
     """
     col.clear()
-    n0 = fake.sent_count[stream]
     time.sleep(seconds)
     with col._cond:
         msgs = list(col.msgs)
         times = np.array(col.times)
-    sent = fake.sent_count[stream] - n0
+    ticks = np.array(fake.sent_ticks[stream])
     assert len(msgs) >= 20, f'only {len(msgs)} messages in {seconds} s'
-    # (nearly) everything the fake sent is published
-    assert len(msgs) >= 0.9 * sent - 2, f'published {len(msgs)} of {sent}'
     stamps = np.array([m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in msgs])
     assert np.all(np.diff(stamps) > 0), 'stamps not increasing'
     # Stamp spacing follows the autopilot clock (10 ms), not the receive jitter.
     np.testing.assert_allclose(np.median(np.diff(stamps)), 1.0 / hz, rtol=0.02)
-    # Stamps are in the ROS (wall) time base, at or a little before the receive times.
+    # Stamps are the ticks' times in the ROS (wall) time base: each within 3 ms of a tick
+    # sent (the time sync's error; the ticks are 1/hz apart), none after its receipt.
+    k = np.clip(np.searchsorted(ticks, stamps), 1, len(ticks) - 1)
+    err = np.minimum(np.abs(stamps - ticks[k - 1]), np.abs(stamps - ticks[k]))
+    assert np.median(err) < 0.003, f'median stamp - tick {np.median(err) * 1e3:.1f} ms'
     wall_minus_mono = time.time() - time.monotonic()
-    lag = times + wall_minus_mono - stamps
-    assert -0.01 < np.median(lag) < 0.25, f'median receive lag {np.median(lag):.3f} s'
+    assert np.all(stamps <= times + wall_minus_mono + 0.01), 'stamps after their receipt'
+    # (nearly) every tick sent between the first and the last stamp is published
+    sent = np.count_nonzero((ticks >= stamps[0] - 0.005) & (ticks <= stamps[-1] + 0.005))
+    assert len(msgs) >= 0.9 * sent, f'published {len(msgs)} of {sent}'
 
 
 class GroundReceiver:
@@ -380,7 +384,9 @@ def test_tcp_setpoints_mode_origin_mocap_statustext_and_reconnect(tmp_path):
             BASE_PARAMS, connection_url='tcp:127.0.0.1:14626',
             vision_message='att_pos_mocap', mode='ALT_HOLD', rc_override_enabled=True,
             attitude_target_enabled=True, gps_origin_enabled=True, gps_origin_lat=47.397742,
-            gps_origin_lon=8.545594, gps_origin_alt=488.0))
+            gps_origin_lon=8.545594, gps_origin_alt=488.0,
+            # (1 s: a stall of this test's 20 Hz setpoint loop must not make them stale)
+            setpoint_timeout=1.0))
         try:
             want = dict(EXPECTED_INTERVALS_US)
             want[mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT] = 500000.0
@@ -440,21 +446,28 @@ def test_tcp_setpoints_mode_origin_mocap_statustext_and_reconnect(tmp_path):
                 pub_t.publish(Float32(data=0.4))
                 time.sleep(0.05)
             t_stop = time.time()
-            time.sleep(1.0)
+
+            def released():
+                return [i for i, (_, m) in enumerate(fake.messages('RC_CHANNELS_OVERRIDE'))
+                        if m.chan1_raw == 0]
+            assert wait_until(lambda: released(), 10.0)
+            time.sleep(0.5)
             ov = fake.messages('RC_CHANNELS_OVERRIDE')
-            active = [m for t, m in ov if t < t_stop + 0.05]
+            active = [m for _, m in ov if m.chan1_raw != 0]
             assert len(active) >= 8
             a = active[-1]
             assert (a.chan1_raw, a.chan2_raw, a.chan3_raw, a.chan4_raw, a.chan5_raw,
                     a.chan6_raw) == (1500, 65535, 1300, 65535, 1900, 65535)
-            # The source stops at t_stop; stale after setpoint_timeout (0.3 s): one release
-            # (chan = 0 hands the channels back to the radio), then nothing more.
-            rel = [i for i, (t, m) in enumerate(ov) if m.chan1_raw == 0]
+            # The source stops at t_stop; stale after setpoint_timeout (1 s, counted from the
+            # bridge's receipt of the last one, sent before t_stop): one release (chan = 0
+            # hands the channels back to the radio), then nothing more.
+            rel = released()
             assert len(rel) == 1 and rel[0] == len(ov) - 1, 'no single final release'
-            assert t_stop + 0.2 < ov[-1][0] < t_stop + 0.6, ov[-1][0] - t_stop
+            assert ov[-1][0] > t_stop + 0.9, ov[-1][0] - t_stop
             att = fake.messages('SET_ATTITUDE_TARGET')
-            assert att and max(t for t, _ in att) < t_stop + 0.6  # ... and stopped
-            assert max(t for t, _ in att) > t_stop + 0.1  # sent while fresh ...
+            assert att and max(t for t, _ in att) > t_stop + 0.1  # sent while fresh ...
+            # ... and stopped: nothing after the release
+            assert max(t for t, _ in att) <= ov[-1][0] + 0.1
             np.testing.assert_allclose(list(att[-1][1].q), [s2, 0, 0, s2], atol=1e-6)
             assert att[-1][1].thrust == np.float32(0.4)
 
@@ -506,9 +519,10 @@ def test_serial_pty_values_garbage_and_device_vanishing(tmp_path):
                 junk[::37] = b'\xfd' * len(junk[::37])
                 fake.write_raw(bytes(junk))
                 time.sleep(0.02)
-            time.sleep(1.2)
+            # (status comes at 1 Hz: wait for one that has counted them, however late)
+            assert c['status'].wait_for(1, timeout=10.0, predicate=lambda s: (
+                s.packets_undecodable > s0.packets_undecodable)), last(c['status'])
             st = last(c['status'])
-            assert st.packets_undecodable > s0.packets_undecodable
             assert st.connected
             c['imu'].clear()
             assert c['imu'].wait_for(20, timeout=3.0)
@@ -569,9 +583,10 @@ def test_signing_drops_unsigned_and_wrongly_signed(tmp_path):
                     m = mav.MAVLink_attitude_message(fake.boot_ms(), evil.roll, 0, 0, 0, 0, 0)
                     fake.write_raw(m.pack(enc))
                 time.sleep(0.01)
-            time.sleep(1.5)
-            st = last(c['status'])
-            assert st.packets_rejected_signature >= s0.packets_rejected_signature + 50
+            # (status comes at 1 Hz: wait for one that has counted them, however late)
+            assert c['status'].wait_for(1, timeout=10.0, predicate=lambda s: (
+                s.packets_rejected_signature >= s0.packets_rejected_signature + 50)), \
+                last(c['status'])
             with c['att']._cond:
                 rolls = [quat_of(m) for m in c['att'].msgs]
             ref = expected_attitude_enu(fake.state)

@@ -7,7 +7,7 @@ from harness import RosGraph
 from nav_msgs.msg import Odometry
 import numpy as np
 from quad_interfaces.msg import VslamStatus
-from rclpy.qos import qos_profile_sensor_data
+from rclpy.qos import qos_profile_sensor_data, QoSProfile
 
 
 def _stamp(s):
@@ -17,14 +17,20 @@ def _stamp(s):
 def test_gyro_model_publishes_fast_pose(tmp_path):
     from quad_sim.evaluation import metrics
     with RosGraph(tmp_path) as g:
-        fast = g.collect('/vslam/pose_fast', PoseStamped, qos=qos_profile_sensor_data)
-        poses = g.collect('/vslam/pose', PoseStamped)
-        status = g.collect('/vslam/status', VslamStatus)
-        truth = g.collect('/sim/ground_truth', Odometry, qos=qos_profile_sensor_data)
+        # deep queues: a lagging test process must not drop what it counts
+        deep = QoSProfile(depth=2000, reliability=qos_profile_sensor_data.reliability)
+        fast = g.collect('/vslam/pose_fast', PoseStamped, qos=deep)
+        poses = g.collect('/vslam/pose', PoseStamped, qos=QoSProfile(depth=2000))
+        status = g.collect('/vslam/status', VslamStatus, qos=QoSProfile(depth=2000))
+        truth = g.collect('/sim/ground_truth', Odometry, qos=deep)
         vs = g.start('quad_vslam', 'vslam_node', params={
             'motion_model': 'gyro', 'ransac': True, 'coarse_to_fine': True})
+        # lockstep with vision: the sim waits for the /vslam/status of each frame, so every
+        # frame is processed however loaded the machine is; it starts once vslam_node
+        # subscribes the IMU and this test the ground truth
         sim = g.start('quad_sim', 'sim_node', params={
-            'rig': 'gimbal', 'time_mode': 'realtime', 'real_time_factor': 0.5,
+            'rig': 'gimbal', 'time_mode': 'lockstep', 'lockstep_wait_command': False,
+            'lockstep_vision': True, 'vision_delay': 0.02, 'start_subscribers': 1,
             'scenario_file': 'scenario_hand_moved.yaml', 'duration': 7.0,
             'on_duration': 'hold'})
         assert status.wait_for(200, timeout=60.0), vs.tail() + sim.tail()

@@ -7,7 +7,7 @@ from harness import RosGraph
 import numpy as np
 import pytest
 from quad_interfaces.msg import VslamStatus
-from rclpy.qos import qos_profile_sensor_data
+from rclpy.qos import qos_profile_sensor_data, QoSProfile
 from sensor_msgs.msg import CameraInfo, Image, Imu, PointCloud2
 from std_srvs.srv import Trigger
 
@@ -28,8 +28,9 @@ def test_desk_playback_and_services(tmp_path):
     with RosGraph(tmp_path) as g:
         images = g.collect('/camera/image_raw', Image, qos=qos_profile_sensor_data)
         infos = g.collect('/camera/camera_info', CameraInfo, qos=qos_profile_sensor_data)
-        poses = g.collect('/vslam/pose', PoseStamped)
-        status = g.collect('/vslam/status', VslamStatus)
+        # deep: a lagging test process must not lose poses or statuses from its queue
+        poses = g.collect('/vslam/pose', PoseStamped, qos=QoSProfile(depth=2000))
+        status = g.collect('/vslam/status', VslamStatus, qos=QoSProfile(depth=2000))
         pose_cov = g.collect('/vslam/pose_cov', PoseWithCovarianceStamped)
         debug = g.collect('/vslam/debug_image', Image, qos=qos_profile_sensor_data)
         cloud = g.collect('/vslam/map', PointCloud2)
@@ -79,10 +80,12 @@ def test_desk_playback_and_services(tmp_path):
     assert sum(_stamp(p.header.stamp) in seen for p in ps) >= min(20, 0.25 * len(ps))
     assert _stamp(ps[-1].header.stamp) < max(seen) + 2e9
     assert [_stamp(s.header.stamp) for s in st] == sorted(_stamp(s.header.stamp) for s in st)
-    # one status per pose (the stream was cut at an arbitrary point: compare up to the end)
+    # one status per pose (the stream was cut at an arbitrary point, and the two
+    # subscriptions may have matched at different times: compare where both were listening)
+    first = max(_stamp(st[0].header.stamp), _stamp(ps[0].header.stamp))
     last = min(_stamp(st[-1].header.stamp), _stamp(ps[-1].header.stamp))
-    assert {_stamp(s.header.stamp) for s in st if _stamp(s.header.stamp) <= last} == \
-        {_stamp(p.header.stamp) for p in ps if _stamp(p.header.stamp) <= last}
+    assert {_stamp(s.header.stamp) for s in st if first <= _stamp(s.header.stamp) <= last} == \
+        {_stamp(p.header.stamp) for p in ps if first <= _stamp(p.header.stamp) <= last}
     tracking = [s for s in st if s.state == VslamStatus.TRACKING]
     assert len(tracking) >= 0.9 * len(st)
     assert sum(s.state == VslamStatus.LOST for s in st) <= 2

@@ -90,6 +90,8 @@ class FakeAutopilot:
         self.received = collections.defaultdict(list)  # type -> [(wall rx time, msg)]
         self.sent_times = collections.defaultdict(dict)  # type -> {seq: wall send time}
         self.sent_count = collections.Counter()
+        # type -> tick times (wall) of the stream messages sent, the newest 20000
+        self.sent_ticks = collections.defaultdict(lambda: collections.deque(maxlen=20000))
         self._seq = collections.Counter()
         self._next_due = {}
         self._lock = threading.Lock()
@@ -278,3 +280,4 @@ class FakeAutopilot:
         else:
             return
         self.sent_count[name] += 1
+        self.sent_ticks[name].append(now)
