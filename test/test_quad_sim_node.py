@@ -206,7 +206,9 @@ def test_realtime_applies_commands_rejects_bad_ones_and_stops_on_sigterm(tmp_pat
         gt = g.collect('/sim/ground_truth', Odometry, qos=QoSProfile(depth=200))
         proc = g.start('quad_sim', 'sim_node', params={
             'time_mode': 'realtime', 'rig': 'free', 'camera_enabled': False,
-            'initial_position': [0.0, 0.0, 1.0]})
+            'initial_position': [0.0, 0.0, 1.0],
+            # a lagging test process still commands in time; the 2 s old ones are stale
+            'command_max_age': 1.0})
         assert gt.wait_for(1, timeout=20.0, predicate=lambda m: m.pose.pose.position.z > 1.5)
         g.assert_running(proc)
         assert g.stop(proc, sig=signal.SIGTERM) == 0
