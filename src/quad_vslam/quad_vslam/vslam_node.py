@@ -255,11 +255,11 @@ class VslamNode(Node):
             t_info = _stamp_s(msg.header.stamp)
             use = [f for f in early if abs(_stamp_s(f[0].header.stamp) - t_info)
                    <= self.EARLY_SPAN_S]
-            self.frames_dropped += len(early) - len(use)
+            dropped = len(early) - len(use)
+            self.frames_dropped += dropped
             self.get_logger().info(f'{len(use)} frame(s) received before the camera info '
-                                   f'processed with it' + (f', {len(early) - len(use)} older '
-                                                           'dropped' if len(use) < len(early)
-                                                           else ''))
+                                   'processed with it'
+                                   + (f', {dropped} older dropped' if dropped else ''))
             for frame in use:
                 self._on_image(*frame)
 
