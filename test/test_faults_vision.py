@@ -49,7 +49,10 @@ def _graph(g, sim_params, faults, controller=True):
         procs.append(g.start('quad_attitude', 'controller_node',
                              params={'use_sim_time': True, 'attitude_source': 'rc',
                                      'imu_sync_timeout': 0.5}))
-    sim = g.start('quad_sim', 'sim_node', params={**SIM, **sim_params},
+    # start once dcm_node (and the controller) subscribe the IMU and this test the ground
+    # truth: a reliable message published before the match is lost to it
+    start = {'start_subscribers': 2 if controller else 1}
+    sim = g.start('quad_sim', 'sim_node', params={**SIM, **start, **sim_params},
                   remap={'/camera/image_raw': '/fault/image_raw',
                          '/vslam/status': '/fault/vslam_status'})
     return sim, procs

@@ -348,12 +348,13 @@ def test_udp_watchdog_restart_garbage_foreign_and_unknown(tmp_path):
             # Kill the autopilot: watchdog fires; restart it (reboot: boot time from 0).
             c['status'].clear()
             fake.stop()
-            t_kill = time.monotonic()
-            assert c['status'].wait_for(1, timeout=5.0, predicate=lambda s: not s.connected)
-            dt = time.monotonic() - t_kill
-            # The last heartbeat came 0..1 s before the kill; timeout 1.5 s.
-            assert 0.4 < dt < 2.5, f'watchdog after {dt:.2f} s'
+            t_kill = time.time()
+            assert c['status'].wait_for(1, timeout=10.0, predicate=lambda s: not s.connected)
             down = [s for s in c['status'].msgs if not s.connected][0]
+            # The last heartbeat came 0..1 s before the kill; timeout 1.5 s; status at 1 Hz.
+            # (On the report's own stamp: when this test receives it does not matter.)
+            dt = down.header.stamp.sec + down.header.stamp.nanosec * 1e-9 - t_kill
+            assert 0.4 < dt < 2.5, f'watchdog after {dt:.2f} s'
             assert 1.5 <= down.seconds_since_heartbeat < 2.5
             fake = FakeAutopilot('udpout:127.0.0.1:14622').start()
             t_restart = time.monotonic()

@@ -174,14 +174,16 @@ def test_lockstep_vision_waits_for_each_frame_and_times_out_once(tmp_path):
     assert len(frames) >= 55
     assert 'lockstep timeouts=1' in out, out[-1500:]
     assert out.count('no /vslam/status for frame') == 1
-    # the ground truth stalls for ~timeout right after t_skip + delay, nowhere else
+    # the one timeout is for the skipped frame (the sim names it), and the ground truth
+    # really stalls for ~timeout right after t_skip + delay (this test's receive times can
+    # only lengthen a stall, so the largest gap is that one)
     t_skip = frames[skip].sec + frames[skip].nanosec * 1e-9
+    assert f'no /vslam/status for frame {t_skip:.6f} s' in out, out[-1500:]
     stamps = np.array([m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in gt.msgs])
     gaps = np.diff(np.array(gt.times))
     i = int(np.argmax(gaps))
     assert gaps[i] > 0.8 * timeout
     assert abs(stamps[i] - (t_skip + delay)) <= 0.006
-    assert np.sort(gaps)[-2] < 0.5 * timeout
 
 
 def test_realtime_applies_commands_rejects_bad_ones_and_stops_on_sigterm(tmp_path):

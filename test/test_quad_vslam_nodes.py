@@ -214,3 +214,50 @@ def test_camera_node_errors(tmp_path):
         g.assert_running(dev)
         assert 'cannot be opened; retrying' in dev.output()
         g.stop(dev)
+
+
+def test_align_delay_counts_from_the_first_image(tmp_path):
+    """align_on_start + align_delay: the frame aligned to the IMU is the first one align_delay
+    after the first image, even when this node hears /imu/data only later (a late match)."""
+    from rclpy.time import Time
+    delay = 0.49          # frames every 25 ms: frame 20 (0.5 s) is the first after it
+    q_imu = (0.08217, 0.02991, 0.33722, 0.93727)          # roll 10°, yaw 40° (x, y, z, w)
+    with RosGraph(tmp_path) as g:
+        status = g.collect('/vslam/status', VslamStatus, qos=QoSProfile(depth=2000))
+        poses = g.collect('/vslam/pose', PoseStamped, qos=QoSProfile(depth=2000))
+        vs = g.start('quad_vslam', 'vslam_node', params={'align_on_start': True,
+                                                         'align_delay': delay})
+        img_pub = g.publisher('/camera/image_raw', Image, qos=qos_profile_sensor_data)
+        info_pub = g.publisher('/camera/camera_info', CameraInfo, qos=qos_profile_sensor_data)
+        imu_pub = g.publisher('/imu/data', Imu, qos=QoSProfile(depth=100))
+        for p in (img_pub, info_pub, imu_pub):
+            assert g.wait_for_subscriber(p)
+        t0 = g.node.get_clock().now().nanoseconds
+        stamps = [Time(nanoseconds=t0 + k * 25_000_000).to_msg() for k in range(36)]
+        for k, stamp in enumerate(stamps):
+            if k >= 12:                                   # /imu/data only from 0.3 s on
+                imu = Imu()
+                imu.header.stamp = stamp
+                imu.header.frame_id = 'base_link'
+                imu.orientation.x, imu.orientation.y, imu.orientation.z, imu.orientation.w = \
+                    q_imu
+                imu_pub.publish(imu)
+            info = _info()
+            info.header.stamp = stamp
+            # one frame at a time, each until it is answered (the first may be sent before
+            # the node's subscription has matched ours)
+            for _ in range(20):
+                info_pub.publish(info)
+                img_pub.publish(_img(stamp, seed=k % 3))
+                if status.wait_for(1, timeout=0.5,
+                                   predicate=lambda s, st=stamp: s.header.stamp == st):
+                    break
+            else:
+                raise AssertionError(f'frame {k} never answered:\n{vs.tail()}')
+        g.assert_running(vs)
+    assert 'attitude aligned to /imu/data: roll 10.0' in vs.output(), vs.output()
+    ref = Quaternion(x=q_imu[0], y=q_imu[1], z=q_imu[2], w=q_imu[3])
+    # (before: about 40° from the IMU attitude; from the aligned frame on, within a few)
+    first = next(p for p in poses.msgs if _rotation_angle_deg(p.pose.orientation, ref) < 5.0)
+    # frame 20 (0.5 s after the first image); counted from the first /imu/data it would be 32
+    assert first.header.stamp == stamps[20], (_stamp(first.header.stamp) - t0) * 1e-9

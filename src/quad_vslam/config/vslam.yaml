@@ -31,7 +31,7 @@
     nis_lost_frames: 4
     camera_mount_rpy_deg: [0.0, 0.0, 0.0]   # extra rotation of the forward-looking mount
     align_on_start: false
-    align_delay: 0.0          # [s] align this long after the first /imu/data (IMU settled)
+    align_delay: 0.0          # [s] align this long after the first image (IMU settled)
     imu_max_age: 0.5          # [s]
     map_frame: map
     map_publish_every: 5

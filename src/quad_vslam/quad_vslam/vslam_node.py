@@ -112,7 +112,8 @@ class VslamNode(Node):
             description='align the attitude to the first /imu/data orientation'))
         self.declare_parameter('align_delay', 0.0, _descriptor(
             'align_on_start: align at the first frame this long (stamp time) after the first '
-            '/imu/data, so the IMU estimate has settled [s]', (0.0, 1e6)))
+            'image, once /imu/data has started, so the IMU estimate has settled [s]',
+            (0.0, 1e6)))
         self.declare_parameter('imu_max_age', 0.5, _descriptor(
             'IMU attitude older than this (vs the image stamp) is not used [s]', (0.0, 1e6)))
         self.declare_parameter('map_frame', 'map', ParameterDescriptor(description='map frame'))
@@ -131,6 +132,7 @@ class VslamNode(Node):
         self.imu_max_age = float(self.get_parameter('imu_max_age').value)
         self.align_delay = float(self.get_parameter('align_delay').value)
         self.first_imu_stamp = None
+        self.first_frame_stamp = None
         self.map_every = int(self.get_parameter('map_publish_every').value)
         self.motion_model = self.get_parameter('motion_model').value
         if self.motion_model not in ('constant_velocity', 'gyro'):
@@ -417,12 +419,16 @@ class VslamNode(Node):
             self._align_at = None
             return
         self.frames += 1
+        if self.first_frame_stamp is None:
+            self.first_frame_stamp = t
         if (self.align_on_start and not self.aligned and self._align_at is None
                 and self.align_delay > 0.0 and self.first_imu_stamp is not None
-                and t >= self.first_imu_stamp + self.align_delay):
+                and self.first_imu_stamp <= t and t >= self.first_frame_stamp + self.align_delay):
             # Align this frame to the IMU attitude of its own time (consistent while the
             # vehicle moves), applied once dcm_node's estimate for that time is here: now or
             # with a later /imu/data. So the result does not depend on how far dcm_node lags.
+            # Which frame is counted from the first image, not from the first /imu/data this
+            # node happened to receive (its subscription may match late under load).
             self._align_at = (t, self.vslam.attitude(), True)
             if self._resolve_alignment():
                 res.q_map_body = self.vslam.attitude()
