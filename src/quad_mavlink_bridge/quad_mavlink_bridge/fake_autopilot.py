@@ -89,7 +89,6 @@ class FakeAutopilot:
         self.requests = []  # (wall time, msg id, interval_us) of SET_MESSAGE_INTERVAL
         self.received = collections.defaultdict(list)  # type -> [(wall rx time, msg)]
         self.sent_times = collections.defaultdict(dict)  # type -> {seq: wall send time}
-        self.sent_count = collections.Counter()
         # type -> tick times (wall) of the stream messages sent, the newest 20000
         self.sent_ticks = collections.defaultdict(lambda: collections.deque(maxlen=20000))
         self._seq = collections.Counter()
@@ -279,5 +278,4 @@ class FakeAutopilot:
             self._send('global_position_int', t_ms, lat, lon, alt, 0, 0, 0, 0, 0)
         else:
             return
-        self.sent_count[name] += 1
         self.sent_ticks[name].append(now)
