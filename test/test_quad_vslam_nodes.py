@@ -233,11 +233,13 @@ def test_align_delay_counts_from_the_first_image(tmp_path):
         for p in (img_pub, info_pub, imu_pub):
             assert g.wait_for_subscriber(p)
         t0 = g.node.get_clock().now().nanoseconds
-        stamps = [Time(nanoseconds=t0 + k * 25_000_000).to_msg() for k in range(36)]
-        for k, stamp in enumerate(stamps):
-            if k >= 12:                                   # /imu/data only from 0.3 s on
+        stamps = [Time(nanoseconds=t0 + k * 25_000_000).to_msg() for k in range(37)]
+        for k, stamp in enumerate(stamps[:-1]):
+            # /imu/data only from 0.3 s on, each sample a frame ahead of its image (the two
+            # topics are not ordered: so it is surely there when its frame is processed)
+            if k + 1 >= 12:
                 imu = Imu()
-                imu.header.stamp = stamp
+                imu.header.stamp = stamps[k + 1]
                 imu.header.frame_id = 'base_link'
                 imu.orientation.x, imu.orientation.y, imu.orientation.z, imu.orientation.w = \
                     q_imu
