@@ -26,7 +26,9 @@ setup(
             'bag_record = quad_sim.bag.record:main',
             'bag_play = quad_sim.bag.play:main',
             'bag_info = quad_sim.bag.info:main',
+            'bag_import = quad_sim.bag.importer:main',
             'evaluate = quad_sim.evaluation.cli:main',
+            'rotation_sequence = quad_sim.rotation_sequence:main',
         ],
     },
 )

@@ -19,6 +19,8 @@
   <exec_depend>python3-yaml</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-scipy</test_depend>
+  <test_depend>quad_sim</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

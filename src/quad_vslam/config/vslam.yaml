@@ -15,6 +15,8 @@
     patch_half: 10            # 21x21 patches (thesis)
     patch_warp: true          # warp patches by the predicted camera rotation
     ncc_min: 0.80             # NCC acceptance (thesis)
+    unique_margin: 0.1        # ambiguous match (second peak this close) rejected; 0 = off
+    distinct_radius: 30.0     # new features need no repeat this near [px]; 0 = off
     chi2_search: 5.991        # 95 % search ellipse (2 dof)
     chi2_gate: 9.21           # 99 % innovation gate (2 dof)
     max_search_half: 50.0     # search box half size limit [px]
@@ -39,7 +41,7 @@
     motion_model: constant_velocity   # or 'gyro': /imu/data_raw drives the attitude prediction
     gyro_noise: 1.0e-3        # gyro white-noise density [rad/s/sqrt(Hz)]
     gyro_bias_walk: 1.0e-4    # gyro bias random walk [rad/s^2/sqrt(Hz)]
-    gyro_init_bias_std: 0.01  # [rad/s]
+    gyro_init_bias_std: 0.1   # [rad/s] (EuRoC's ADIS16448 starts 4.5 deg/s off)
     latency_compensation: true  # gyro: frames applied at their capture stamp
     imu_buffer_s: 1.0         # [s]
     ransac: false             # 1-point RANSAC on the matches

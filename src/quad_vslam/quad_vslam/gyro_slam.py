@@ -37,7 +37,7 @@ from . import slam
 class GyroConfig:
     gyro_noise: float = 1.0e-3      # gyro white-noise density in the filter [rad/s/√Hz]
     bias_walk: float = 1.0e-4       # gyro bias random walk [rad/s²/√Hz]
-    init_bias_std: float = 0.01     # initial gyro bias std per axis [rad/s]
+    init_bias_std: float = 0.1      # initial gyro bias std per axis (MEMS: several °/s) [rad/s]
     latency_compensation: bool = True   # apply frames at their capture time
     imu_buffer_s: float = 1.0       # IMU history kept for late frames [s]
     ransac: bool = True             # 1-point RANSAC on the matches
@@ -94,7 +94,7 @@ class RobustMatching:
             return super()._matcher(image)
         c = self.cfg
         ps = pyramid.PyramidSearch(image, c.chi2_search, c.ncc_min, c.max_search_half,
-                                   self.gcfg.pyramid_min_half)
+                                   self.gcfg.pyramid_min_half, unique_margin=c.unique_margin)
 
         def match(template, uv, S):
             n0 = ps.coarse_searches

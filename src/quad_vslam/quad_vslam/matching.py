@@ -27,11 +27,17 @@ def _parabola(lo, mid, hi):
     return min(0.5, max(-0.5, off))
 
 
-def search(image, template, uv, S, chi2=5.991, min_score=0.80, max_half=60.0):
+def search(image, template, uv, S, chi2=5.991, min_score=0.80, max_half=60.0,
+           unique_margin=0.0):
     """Search `template` (odd square) around predicted pixel `uv` inside the χ² ellipse of S.
 
     Returns a Match or None. The correlation peak is refined to sub-pixel precision with a
-    parabola through the peak and its neighbours along x and y.
+    parabola through the peak and its neighbours along x and y. With `unique_margin` > 0 a
+    match is ambiguous, and None is returned, when another local maximum of the correlation
+    inside the ellipse scores at least `min_score` and within `unique_margin` of the best:
+    repeated texture (a checkerboard, a row of dots) would otherwise give a peak one period
+    off, and every feature on that texture the same wrong shift, which no gate or RANSAC
+    consensus can tell from a true motion.
     """
     th = template.shape[0] // 2
     hx, hy = search_box(uv, S, chi2, max_half)
@@ -59,11 +65,38 @@ def search(image, template, uv, S, chi2=5.991, min_score=0.80, max_half=60.0):
     score = float(masked[j, i])
     if not score >= min_score:       # also rejects NaN from flat image regions
         return None
+    if unique_margin > 0.0 and \
+            second_peak(masked, j, i) >= max(min_score, score - unique_margin):
+        return None
     dx = _parabola(float(res[j, i - 1]), score, float(res[j, i + 1])) \
         if 0 < i < res.shape[1] - 1 else 0.0
     dy = _parabola(float(res[j - 1, i]), score, float(res[j + 1, i])) \
         if 0 < j < res.shape[0] - 1 else 0.0
     return Match(np.array([x0 + th + i + dx, y0 + th + j + dy]), score)
+
+
+def second_peak(res, j, i):
+    """Highest local maximum (3×3) of the correlation surface `res` other than the one at
+    (j, i) and its 8 neighbours; -1 when there is none."""
+    peaks = (res >= cv2.dilate(res, np.ones((3, 3), np.uint8))) & (res > -1.0)
+    peaks[max(j - 1, 0):j + 2, max(i - 1, 0):i + 2] = False
+    return float(res[peaks].max()) if peaks.any() else -1.0
+
+
+def distinctive(image, uv, template, radius, min_score):
+    """Whether `template`, cut at `uv` from `image`, has no repeat within `radius` px: no
+    other local correlation maximum there scores `min_score` or more. A feature that fails
+    would be ambiguous to search (repeated texture)."""
+    th = template.shape[0] // 2
+    u, v = int(round(uv[0])), int(round(uv[1]))
+    r = int(np.ceil(radius))
+    h, w = image.shape[:2]
+    x0, y0 = max(u - r - th, 0), max(v - r - th, 0)
+    x1, y1 = min(u + r + th + 1, w), min(v + r + th + 1, h)
+    res = cv2.matchTemplate(image[y0:y1, x0:x1], template, cv2.TM_CCOEFF_NORMED)
+    res = np.nan_to_num(res, nan=-1.0)
+    j, i = v - th - y0, u - th - x0
+    return second_peak(res, j, i) < min_score
 
 
 def extract_patch(image, uv, half):

@@ -17,7 +17,7 @@ class PyramidSearch:
     """Per-frame searcher: `search(template, uv, S)` → matching.Match or None."""
 
     def __init__(self, image, chi2=5.991, ncc_min=0.80, max_half=50.0, min_half=16.0,
-                 coarse_ncc=0.6, refine_var=2.0):
+                 coarse_ncc=0.6, refine_var=2.0, unique_margin=0.0):
         self.image = image
         self.chi2 = chi2
         self.ncc_min = ncc_min
@@ -25,6 +25,7 @@ class PyramidSearch:
         self.min_half = min_half            # boxes larger than this go coarse-to-fine [px]
         self.coarse_ncc = coarse_ncc        # coarse-level acceptance [-]
         self.refine_var = refine_var        # refinement window variance [px²]
+        self.unique_margin = unique_margin  # ambiguity rejection at both levels [-]
         self._small = None
         self.coarse_searches = 0
 
@@ -32,7 +33,7 @@ class PyramidSearch:
         hx, hy = matching.search_box(uv, S, self.chi2, 4.0 * self.max_half)
         if max(hx, hy) <= self.min_half:
             return matching.search(self.image, template, uv, S, self.chi2, self.ncc_min,
-                                   self.max_half)
+                                   self.max_half, self.unique_margin)
         if self._small is None:
             self._small = cv2.pyrDown(self.image)
         self.coarse_searches += 1
@@ -42,10 +43,10 @@ class PyramidSearch:
         # pixel centres: full-res u ↔ half-res (u − 0.5) / 2
         uv_s = (np.asarray(uv, float) - 0.5) / 2.0
         m = matching.search(self._small, t_small, uv_s, S / 4.0, self.chi2, self.coarse_ncc,
-                            self.max_half)
+                            self.max_half, self.unique_margin)
         if m is None:
             return None
         uv_c = 2.0 * m.uv + 0.5
         # the refined peak must stay inside the original ellipse (checked by the caller's gate)
         return matching.search(self.image, template, uv_c, np.eye(2) * self.refine_var,
-                               self.chi2, self.ncc_min, self.max_half)
+                               self.chi2, self.ncc_min, self.max_half, self.unique_margin)

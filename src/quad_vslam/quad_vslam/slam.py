@@ -49,6 +49,8 @@ class VslamConfig:
     patch_half: int = 10            # patch half size → 21×21 patches [px]
     patch_warp: bool = True         # warp the patch by the predicted camera rotation
     ncc_min: float = 0.80           # accept NCC peaks at or above [-]
+    unique_margin: float = 0.1      # reject a match with a second peak this close; 0 = off [-]
+    distinct_radius: float = 30.0   # new features need no repeat this near; 0 = off [px]
     chi2_search: float = 5.991      # search ellipse, 2 dof 95 % [-]
     chi2_gate: float = 9.21         # innovation gate, 2 dof 99 % [-]
     max_search_half: float = 50.0   # search box half size limit [px]
@@ -148,6 +150,7 @@ class Vslam:
         self.t_prev = None
         self.status = INITIALIZING
         self.no_match_frames = 0
+        self.search_fail_frames = 0
         self.high_nis_frames = 0
         self.reset_count += 1
 
@@ -222,6 +225,10 @@ class Vslam:
         res.features_predicted = n_vis
         res.features_matched = n_match
         if n_match:
+            self.search_fail_frames = 0
+        elif n_vis:
+            self.search_fail_frames += 1
+        if n_match:
             res.mean_nis = float(np.mean(nis[ok]))
             self._update([vis[i] for i in np.flatnonzero(ok)], uvm[ok], uvp[ok], Hc[ok],
                          [Hf[i] for i in np.flatnonzero(ok)])
@@ -259,9 +266,13 @@ class Vslam:
             res.state = TRACKING
 
         # -- add features ------------------------------------------------------------------
+        # Not while every feature searched since the last match has failed: the attitude is
+        # then unverified (motion beyond the search regions), and features anchored to it
+        # would carry its error into the map for good instead of ending in LOST.
         visible_left = n_vis - sum(1 for f in bad if f in vis)
         uv_new = np.zeros((0, 2))
-        if visible_left < c.min_visible or len(self.feats) < c.max_features:
+        if self.search_fail_frames == 0 and (visible_left < c.min_visible
+                                             or len(self.feats) < c.max_features):
             keep_uv = uvp[[k for k, f in enumerate(vis) if f in self.feats]] if n_vis else \
                 np.zeros((0, 2))
             visible_now = {id(f) for f in vis}
@@ -345,7 +356,8 @@ class Vslam:
         """The active search of one frame: match(template, uv, S) -> Match or None."""
         c = self.cfg
         return lambda template, uv, S: matching.search(image, template, uv, S, c.chi2_search,
-                                                       c.ncc_min, c.max_search_half)
+                                                       c.ncc_min, c.max_search_half,
+                                                       c.unique_margin)
 
     def _search(self, image):
         c = self.cfg
@@ -500,12 +512,14 @@ class Vslam:
         rad = int(round(c.min_feature_distance))
         for u, v in keep_uv:
             cv2.circle(mask, (int(round(u)), int(round(v))), rad, 0, -1)
-        corners = cv2.goodFeaturesToTrack(image, want, c.detect_quality, c.min_feature_distance,
-                                          mask=mask, blockSize=5)
+        # more candidates than needed: those without texture or with a repeat nearby are
+        # skipped, strongest first
+        corners = cv2.goodFeaturesToTrack(image, 4 * want, c.detect_quality,
+                                          c.min_feature_distance, mask=mask, blockSize=5)
         if corners is None:
             return np.zeros((0, 2)), 0
-        corners = corners.reshape(-1, 2).astype(float)
-        # corners need texture: reject flat patches
+        corners = [uv for uv in corners.reshape(-1, 2).astype(float)
+                   if self._good_candidate(image, uv)][:want]
         n_need = len(corners) - max(0, c.max_features - len(self.feats))
         replaced = 0
         if n_need > 0:
@@ -516,6 +530,16 @@ class Vslam:
             if self._init_feature(image, uv):
                 added.append(uv)
         return np.array(added).reshape(-1, 2), replaced
+
+    def _good_candidate(self, image, uv):
+        """A corner worth a state slot: textured (patch std ≥ 4) and distinctive (no repeat
+        of its patch within `distinct_radius`, which the active search could lock onto)."""
+        c = self.cfg
+        patch = matching.extract_patch(image, uv, c.patch_half)
+        if patch is None or float(patch.std()) < 4.0:
+            return False
+        return c.distinct_radius <= 0 or matching.distinctive(image, uv, patch,
+                                                              c.distinct_radius, c.ncc_min)
 
     def _free_slots(self, n, visible_now):
         """Drop the n worst features: highest score (thesis), then not visible, fewest matches.
@@ -535,7 +559,7 @@ class Vslam:
         c = self.cfg
         patch = matching.extract_patch(image, uv, c.patch_half)
         big = matching.extract_patch(image, uv, 2 * c.patch_half)
-        if patch is None or big is None or float(patch.std()) < 4.0:
+        if patch is None or big is None:
             return False
         # rays through the centre and ±2 px offsets, for the warp prediction
         pix = np.array([uv, uv + [2.0, 0.0], uv + [0.0, 2.0]])

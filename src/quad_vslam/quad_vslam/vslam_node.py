@@ -47,6 +47,11 @@ _FILTER_PARAMS = {
     'patch_half': (10, 'patch half size (10 -> 21x21) [px]', (3, 40)),
     'patch_warp': (True, 'warp patches by the predicted rotation', None),
     'ncc_min': (0.80, 'accept NCC peaks at or above [-]', (0.0, 1.0)),
+    'unique_margin': (0.1, 'reject a match when another correlation peak in the search '
+                      'ellipse scores within this of the best (repeated texture); 0 = off [-]',
+                      (0.0, 1.0)),
+    'distinct_radius': (30.0, 'new features need no repeat of their patch this near; '
+                        '0 = off [px]', (0.0, 500.0)),
     'chi2_search': (5.991, 'search ellipse chi^2 (2 dof; 5.991 = 95 %) [-]', (0.1, 100.0)),
     'chi2_gate': (9.21, 'innovation gate chi^2 (2 dof) [-]', (0.1, 1000.0)),
     'max_search_half': (50.0, 'search box half size limit [px]', (2.0, 1000.0)),
@@ -69,7 +74,8 @@ _GYRO_PARAMS = {
                    '[rad/s/sqrt(Hz)]', (1e-7, 1.0)),
     'gyro_bias_walk': ('bias_walk', 1.0e-4, 'gyro bias random walk [rad/s^2/sqrt(Hz)]',
                        (0.0, 1.0)),
-    'gyro_init_bias_std': ('init_bias_std', 0.01, 'initial gyro bias std [rad/s]', (0.0, 1.0)),
+    'gyro_init_bias_std': ('init_bias_std', 0.1, 'initial gyro bias std; MEMS gyros start '
+                           'several deg/s off [rad/s]', (0.0, 1.0)),
     'latency_compensation': ('latency_compensation', True, 'gyro model: apply each frame at '
                              'its capture stamp through the IMU buffer', None),
     'imu_buffer_s': ('imu_buffer_s', 1.0, 'IMU history kept for late frames [s]',

@@ -13,7 +13,8 @@ from quad_vslam.camera_model import CameraModel
 
 from scene import BoxScene, camera_pose, gimbal_attitude  # noqa: I100
 
-DESK = '/work/shared/data/monoslam_desk'
+DESK = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(
+    os.path.dirname(os.path.abspath(__file__)))))), 'shared', 'data', 'monoslam_desk')
 
 
 def test_feature_init_covariance_monte_carlo():

@@ -9,7 +9,8 @@ import sqlite3
 
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, \
     QosReliability, QosTime
-from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+from rosbags.rosbag2 import CompressionFormat, CompressionMode, Reader, StoragePlugin, \
+    Writer
 from rosbags.typesys import get_types_from_msg, get_typestore, Stores
 import yaml
 
@@ -156,6 +157,20 @@ def storage_plugin(name):
         return {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}[name]
     except KeyError:
         raise BagError(f'unknown storage {name!r} (use mcap or sqlite3)') from None
+
+
+def open_writer(path, storage='mcap', compress=False):
+    """An open rosbags Writer of a new rosbag2 bag (version 8) at `path`.
+
+    `compress`: zstd-compressed MCAP chunks (readable by rosbags, mcap, ros2 bag).
+    """
+    writer = Writer(pathlib.Path(path), version=8, storage_plugin=storage_plugin(storage))
+    if compress:
+        if storage != 'mcap':
+            raise BagError('zstd compression needs mcap storage')
+        writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+    writer.open()
+    return writer
 
 
 def flush_writer(writer):

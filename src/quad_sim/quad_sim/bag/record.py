@@ -21,11 +21,10 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.utilities import remove_ros_args
-from rosbags.rosbag2 import CompressionFormat, CompressionMode, Writer
 import yaml
 
-from .common import BagError, ensure_type, flush_writer, make_qos, make_typestore, SIDECAR, \
-    storage_plugin
+from .common import BagError, ensure_type, flush_writer, make_qos, make_typestore, \
+    open_writer, SIDECAR
 
 _DEFAULT_EXCLUDE = ('/rosout', '/parameter_events')
 
@@ -62,10 +61,7 @@ class Recorder(Node):
         self.exclude = set(exclude)
         self.storage = storage
         self.store = make_typestore()
-        self.writer = Writer(self.out, version=8, storage_plugin=storage_plugin(storage))
-        if compress:  # zstd-compressed MCAP chunks (readable by rosbags, mcap, ros2 bag)
-            self.writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
-        self.writer.open()
+        self.writer = open_writer(self.out, storage, compress)
         self.conns = {}  # topic -> (connection, subscription)
         self.sidecar = []
         self.counts = {}

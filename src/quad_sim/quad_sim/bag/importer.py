@@ -1,0 +1,328 @@
+"""bag_import: turn an EuRoC/ASL dataset folder into a rosbag2 bag on the contract's topics.
+
+    bag_import DATASET -o DIR [--storage mcap|sqlite3] [--zstd] [--start S] [--duration S]
+               [--no-images] [--truth FILE] [--imu-rotation euroc|identity|'9 numbers']
+               [--params-out FILE]
+
+Writes /imu/data_raw (FLU base_link), /camera/image_raw (mono8, camera_optical),
+/camera/camera_info (plumb_bob, same stamp) and /sim/ground_truth (nav_msgs/Odometry of
+base_link in map), header stamps = the dataset's own stamps, bag time = header stamp, and
+next to the bag a parameter file for scripts/replay.sh --params with cam0's mounting as
+vslam_node's camera_mount_rpy_deg. No rclpy: the messages are built and serialized by rosbags.
+"""
+import argparse
+import pathlib
+import shutil
+import sys
+
+import numpy as np
+
+from . import euroc
+from .common import BagError, make_qos, make_typestore, open_writer
+
+TOPIC_IMU = '/imu/data_raw'
+TOPIC_IMAGE = '/camera/image_raw'
+TOPIC_INFO = '/camera/camera_info'
+TOPIC_TRUTH = '/sim/ground_truth'
+MAP_FRAME, BODY_FRAME, CAMERA_FRAME = 'map', 'base_link', 'camera_optical'
+
+# The contract's QoS: sensor data (best effort, keep last 5); the truth reliable, depth 200.
+QOS = {TOPIC_IMU: ('best_effort', 'volatile', 5), TOPIC_IMAGE: ('best_effort', 'volatile', 5),
+       TOPIC_INFO: ('best_effort', 'volatile', 5), TOPIC_TRUTH: ('reliable', 'volatile', 200)}
+TYPES = {TOPIC_IMU: 'sensor_msgs/msg/Imu', TOPIC_IMAGE: 'sensor_msgs/msg/Image',
+         TOPIC_INFO: 'sensor_msgs/msg/CameraInfo', TOPIC_TRUTH: 'nav_msgs/msg/Odometry'}
+# Order of messages with the same stamp: the IMU sample first (dcm_node's estimate for a
+# frame's time can exist when the frame arrives), the camera info before its image (bag_play
+# --lockstep waits for the answer to the image), the truth last.
+ORDER = (TOPIC_IMU, TOPIC_INFO, TOPIC_IMAGE, TOPIC_TRUTH)
+
+# experiments/replay.yaml, plus the mount (scripts/replay.sh --params FILE replaces it).
+PARAMS_TEMPLATE = """\
+# Estimators for scripts/replay.sh on the bag {bag}
+# written by bag_import from {source}:
+# experiments/replay.yaml plus cam0's mounting in base_link,
+# R_flu_cam = R(camera_mount_rpy_deg) R_forward (see src/quad_sim/README.md).
+/dcm_node:
+  ros__parameters:
+    use_sim_time: true
+    use_mag: {use_mag}       # false: the dataset has no magnetometer (no 1 s wait for one)
+/vslam_node:
+  ros__parameters:
+    use_sim_time: true
+    align_on_start: true
+    align_delay: 1.0
+    camera_mount_rpy_deg: [{roll:.4f}, {pitch:.4f}, {yaw:.4f}]
+"""
+
+GRAVITY_CHECK_S = 1.0   # [s] accel averaged over the first second for the "up" check
+
+
+class Messages:
+    """rosbags message objects of the contract's types, serialized to CDR."""
+
+    def __init__(self, store):
+        self.store = store
+        t = store.types
+        self.Time = t['builtin_interfaces/msg/Time']
+        self.Header = t['std_msgs/msg/Header']
+        self.Vector3 = t['geometry_msgs/msg/Vector3']
+        self.Quaternion = t['geometry_msgs/msg/Quaternion']
+        self.Point = t['geometry_msgs/msg/Point']
+        self.Pose = t['geometry_msgs/msg/Pose']
+        self.PoseCov = t['geometry_msgs/msg/PoseWithCovariance']
+        self.Twist = t['geometry_msgs/msg/Twist']
+        self.TwistCov = t['geometry_msgs/msg/TwistWithCovariance']
+        self.Imu = t['sensor_msgs/msg/Imu']
+        self.Image = t['sensor_msgs/msg/Image']
+        self.CameraInfo = t['sensor_msgs/msg/CameraInfo']
+        self.Roi = t['sensor_msgs/msg/RegionOfInterest']
+        self.Odometry = t['nav_msgs/msg/Odometry']
+
+    def header(self, ns, frame):
+        ns = int(ns)
+        return self.Header(stamp=self.Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000),
+                           frame_id=frame)
+
+    def vec(self, v):
+        return self.Vector3(x=float(v[0]), y=float(v[1]), z=float(v[2]))
+
+    def imu(self, ns, gyro, accel):
+        ori_cov = np.zeros(9)
+        ori_cov[0] = -1.0       # no orientation
+        return self.Imu(header=self.header(ns, BODY_FRAME),
+                        orientation=self.Quaternion(x=0.0, y=0.0, z=0.0, w=1.0),
+                        orientation_covariance=ori_cov,
+                        angular_velocity=self.vec(gyro), angular_velocity_covariance=np.zeros(9),
+                        linear_acceleration=self.vec(accel),
+                        linear_acceleration_covariance=np.zeros(9))
+
+    def image(self, ns, img):
+        h, w = img.shape
+        return self.Image(header=self.header(ns, CAMERA_FRAME), height=int(h), width=int(w),
+                          encoding='mono8', is_bigendian=0, step=int(w),
+                          data=np.ascontiguousarray(img, np.uint8).reshape(-1))
+
+    def camera_info(self, ns, info):
+        return self.CameraInfo(
+            header=self.header(ns, CAMERA_FRAME), height=info['height'], width=info['width'],
+            distortion_model=info['distortion_model'], d=np.array(info['d'], float),
+            k=np.array(info['k'], float), r=np.array(info['r'], float),
+            p=np.array(info['p'], float), binning_x=0, binning_y=0,
+            roi=self.Roi(x_offset=0, y_offset=0, height=0, width=0, do_rectify=False))
+
+    def odometry(self, ns, p, q, v_body, w_body):
+        pose = self.Pose(position=self.Point(x=float(p[0]), y=float(p[1]), z=float(p[2])),
+                         orientation=self.Quaternion(x=float(q[0]), y=float(q[1]),
+                                                     z=float(q[2]), w=float(q[3])))
+        twist = self.Twist(linear=self.vec(v_body), angular=self.vec(w_body))
+        return self.Odometry(header=self.header(ns, MAP_FRAME), child_frame_id=BODY_FRAME,
+                             pose=self.PoseCov(pose=pose, covariance=np.zeros(36)),
+                             twist=self.TwistCov(twist=twist, covariance=np.zeros(36)))
+
+    def cdr(self, msg):
+        return self.store.serialize_cdr(msg, msg.__msgtype__)
+
+
+class Conversion:
+    """The dataset in the contract's frames, cropped: what bag_import writes."""
+
+    def __init__(self, ds, R_flu_imu, start_s=0.0, duration_s=None, images=True):
+        self.ds = ds
+        self.R = euroc.check_rotation(R_flu_imu, 'IMU rotation')
+        firsts = [ds.imu.ns[0]]
+        if images and len(ds.image_ns):
+            firsts.append(ds.image_ns[0])
+        if ds.truth is not None:
+            firsts.append(ds.truth.ns[0])
+        self.first_ns = int(min(firsts))
+        self.lo, self.hi = euroc.window(self.first_ns, start_s, duration_s)
+        self.imu_idx = np.nonzero(euroc.in_window(ds.imu.ns, self.lo, self.hi))[0]
+        self.image_idx = (np.nonzero(euroc.in_window(ds.image_ns, self.lo, self.hi))[0]
+                          if images else np.zeros(0, int))
+        self.gyro = euroc.rotate_vectors(self.R, ds.imu.gyro)
+        self.accel = euroc.rotate_vectors(self.R, ds.imu.accel)
+        self.truth_idx = np.zeros(0, int)
+        if ds.truth is not None:
+            tr = ds.truth
+            self.truth_idx = np.nonzero(euroc.in_window(tr.ns, self.lo, self.hi))[0]
+            self.truth_q = euroc.truth_to_base(tr.q, self.R)
+            # twist from the whole truth (central differences also at the crop's edges)
+            self.truth_v, self.truth_w = euroc.body_twist(tr.ns, tr.p, self.truth_q)
+        if not len(self.imu_idx) and not len(self.image_idx):
+            raise BagError(f'{ds.mav0}: no IMU sample and no image in the selected window')
+        self.mount = None
+        if ds.camera is not None:
+            self.mount = euroc.camera_mount(self.R, ds.camera.T_BS)
+
+    def gravity_flu(self):
+        """Mean FLU accel over the first GRAVITY_CHECK_S of the window (None if empty)."""
+        ns = self.ds.imu.ns[self.imu_idx]
+        sel = self.imu_idx[ns <= ns[0] + int(GRAVITY_CHECK_S * 1e9)] if len(ns) else []
+        return self.accel[sel].mean(axis=0) if len(sel) else None
+
+    def events(self):
+        """(ns, topic, index) of every message, in bag order."""
+        ev = [(int(self.ds.imu.ns[i]), 0, TOPIC_IMU, i) for i in self.imu_idx]
+        for i in self.image_idx:
+            ns = int(self.ds.image_ns[i])
+            ev.append((ns, 1, TOPIC_INFO, i))
+            ev.append((ns, 2, TOPIC_IMAGE, i))
+        if self.ds.truth is not None:
+            ev += [(int(self.ds.truth.ns[i]), 3, TOPIC_TRUTH, i) for i in self.truth_idx]
+        ev.sort()
+        return [(ns, topic, i) for ns, _, topic, i in ev]
+
+    def topics(self):
+        out = [TOPIC_IMU] if len(self.imu_idx) else []
+        if len(self.image_idx):
+            out += [TOPIC_INFO, TOPIC_IMAGE]
+        if len(self.truth_idx):
+            out.append(TOPIC_TRUTH)
+        return out
+
+
+def write_bag(conv, out, storage='mcap', compress=False, progress=True):
+    """Write conv into the bag directory `out`; returns {topic: count}."""
+    store = make_typestore()
+    msgs = Messages(store)
+    writer = open_writer(out, storage, compress)
+    ok = False
+    try:
+        conns = {t: writer.add_connection(t, TYPES[t], typestore=store,
+                                          offered_qos_profiles=[make_qos(*QOS[t])])
+                 for t in conv.topics()}
+        counts = {t: 0 for t in conns}
+        info = conv.ds.camera.camera_info() if len(conv.image_idx) else None
+        ds = conv.ds
+        events = conv.events()
+        for k, (ns, topic, i) in enumerate(events):
+            if topic == TOPIC_IMU:
+                m = msgs.imu(ns, conv.gyro[i], conv.accel[i])
+            elif topic == TOPIC_INFO:
+                m = msgs.camera_info(ns, info)
+            elif topic == TOPIC_IMAGE:
+                m = msgs.image(ns, ds.image(i))
+            else:
+                m = msgs.odometry(ns, ds.truth.p[i], conv.truth_q[i], conv.truth_v[i],
+                                  conv.truth_w[i])
+            writer.write(conns[topic], ns, msgs.cdr(m))
+            counts[topic] += 1
+            if progress and k % 5000 == 4999:
+                sys.stderr.write(f'[bag_import] {100 * (k + 1) / len(events):5.1f} %\n')
+        ok = True
+    finally:
+        writer.close()
+        if not ok:
+            shutil.rmtree(out, ignore_errors=True)
+    return counts
+
+
+def params_text(rpy_deg, source, bag, use_mag=False):
+    roll, pitch, yaw = (float(v) for v in rpy_deg)
+    return PARAMS_TEMPLATE.format(bag=bag, source=source, roll=roll, pitch=pitch, yaw=yaw,
+                                  use_mag='true' if use_mag else 'false')
+
+
+def _fmt_ns(ns):
+    return f'{int(ns) // 1_000_000_000}.{int(ns) % 1_000_000_000:09d}'
+
+
+def _fmt_matrix(R):
+    return '[' + ', '.join('[' + ', '.join(f'{v:.6g}' for v in row) + ']' for row in R) + ']'
+
+
+def parse_args(argv):
+    p = argparse.ArgumentParser(prog='bag_import', description=__doc__.split('\n')[0])
+    p.add_argument('dataset', help='EuRoC/ASL folder (holding mav0/)')
+    p.add_argument('-o', '--output', required=True, help='bag directory to create')
+    p.add_argument('-s', '--storage', default='mcap', choices=['mcap', 'sqlite3'])
+    p.add_argument('--zstd', action='store_true',
+                   help='compress MCAP chunks with zstd (mcap storage only)')
+    p.add_argument('--start', type=float, default=0.0,
+                   help='skip the first S seconds (from the first sample)')
+    p.add_argument('--duration', type=float, default=None,
+                   help='keep S seconds from --start (default: to the end)')
+    p.add_argument('--no-images', action='store_true', help='leave out the camera topics')
+    p.add_argument('--truth', help='ground-truth file (TUM txt or ASL csv) instead of '
+                                   'mav0/state_groundtruth_estimate0/{data.csv,*.txt}')
+    p.add_argument('--imu-rotation', nargs='+', default=['euroc'], metavar='R',
+                   help='R_flu_imu, v_flu = R v_imu: preset (euroc, identity) or 9 numbers '
+                        'row-major, one quoted argument or nine (default euroc: F = z_imu, '
+                        'L = -y_imu, U = x_imu)')
+    p.add_argument('--params-out', help='replay parameter file to write '
+                                        '(default: DIR_replay.yaml next to the bag)')
+    p.add_argument('--quiet', action='store_true', help='no progress lines')
+    args = p.parse_args(argv)
+    if args.zstd and args.storage != 'mcap':
+        p.error('--zstd needs --storage mcap')
+    if args.start < 0:
+        p.error('--start must be >= 0')
+    if args.duration is not None and not args.duration > 0:
+        p.error('--duration must be > 0')
+    return args
+
+
+def main(argv=None):
+    args = parse_args(sys.argv[1:] if argv is None else argv)
+    out = pathlib.Path(args.output)
+    if out.exists():
+        print(f'bag_import: {out}: exists already, not overwriting', file=sys.stderr)
+        return 1
+    try:
+        R = euroc.parse_rotation(' '.join(args.imu_rotation))
+        ds = euroc.EurocDataset(args.dataset, truth=args.truth, images=not args.no_images)
+        conv = Conversion(ds, R, args.start, args.duration, images=not args.no_images)
+        counts = write_bag(conv, out, args.storage, args.zstd, progress=not args.quiet)
+    except BagError as exc:
+        print(f'bag_import: {exc}', file=sys.stderr)
+        return 1
+    except OSError as exc:
+        print(f'bag_import: {getattr(exc, "filename", "") or out}: {exc.strerror or exc}',
+              file=sys.stderr)
+        return 1
+    ends = [int(ds.imu.ns[conv.imu_idx[-1]])] if len(conv.imu_idx) else []
+    starts = [int(ds.imu.ns[conv.imu_idx[0]])] if len(conv.imu_idx) else []
+    if len(conv.image_idx):
+        starts.append(int(ds.image_ns[conv.image_idx[0]]))
+        ends.append(int(ds.image_ns[conv.image_idx[-1]]))
+    span = (max(ends) - min(starts)) / 1e9
+    print(f'bag_import: wrote {out} ({args.storage}{", zstd" if args.zstd else ""}): '
+          + ', '.join(f'{t} {n}' for t, n in counts.items())
+          + f'; {span:.3f} s from {_fmt_ns(min(starts))} s')
+    if ds.truth is None:
+        print('bag_import: no ground truth found: /sim/ground_truth not written',
+              file=sys.stderr)
+    else:
+        print(f'bag_import: truth from {ds.truth.path} ({ds.truth.fmt}); twist by finite '
+              'differences')
+    print(f'bag_import: IMU -> FLU rotation R_flu_imu = {_fmt_matrix(R)}')
+    g = conv.gravity_flu()
+    if g is not None:
+        up = g[2] / max(np.linalg.norm(g), 1e-9)
+        verdict = 'up = +z: ok' if up > 0.7 else 'NOT up: check --imu-rotation'
+        print(f'bag_import: accel over the first {GRAVITY_CHECK_S:g} s in FLU = '
+              f'({g[0]:.2f}, {g[1]:.2f}, {g[2]:.2f}) m/s^2 ({verdict})',
+              file=sys.stdout if up > 0.7 else sys.stderr)
+    if conv.mount is not None:
+        R_fc, rpy, xyz = conv.mount
+        axis = R_fc[:, 2]
+        verdict = 'forward = +x: ok' if axis[0] > 0.7 else 'NOT forward: check --imu-rotation'
+        print(f'bag_import: cam0 in base_link: R_flu_cam = {_fmt_matrix(R_fc)}; optical axis '
+              f'({axis[0]:.3f}, {axis[1]:.3f}, {axis[2]:.3f}) ({verdict}); position '
+              f'({xyz[0]:.4f}, {xyz[1]:.4f}, {xyz[2]:.4f}) m')
+        print(f'bag_import: vslam_node camera_mount_rpy_deg = [{rpy[0]:.4f}, {rpy[1]:.4f}, '
+              f'{rpy[2]:.4f}]')
+        params = (pathlib.Path(args.params_out) if args.params_out
+                  else out.with_name(out.name + '_replay.yaml'))
+        try:
+            params.write_text(params_text(rpy, ds.mav0.parent, out.resolve()))
+        except OSError as exc:
+            print(f'bag_import: {params}: cannot write: {exc.strerror}', file=sys.stderr)
+            return 1
+        print(f'bag_import: wrote {params}; replay with: scripts/replay.sh {out} --params '
+              f'{params} --out DIR')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
