@@ -2,27 +2,29 @@
 # Replay a recorded flight's sensor topics into fresh estimators and evaluate the result:
 # how changes to dcm_node / vslam_node are judged on recorded (simulated or real) flights.
 #
-#   scripts/replay.sh BAG [--out DIR] [--rate R] [--params FILE] [--name NAME]
+#   scripts/replay.sh BAG [--out DIR] [--rate R] [--params FILE] [--name NAME] [--skip S]
 #
 # Plays BAG (without its estimate topics and /clock) with bag_play --clock into dcm_node and
 # vslam_node (use_sim_time), records their outputs together with the replayed topics into
 # DIR/NAME/bag, then runs evaluate into DIR. --params: a ROS parameter file for the nodes
 # (default experiments/replay.yaml). The replay is in lockstep with V-SLAM (bag_play waits
 # for the /vslam/status of every image), so results do not depend on machine load; --rate
-# sets the pacing in between (default 1.0).
+# sets the pacing in between (default 1.0). --skip: seconds at the start left out of the
+# statistics (evaluate's --skip, default 1.0; past vslam_node's align_delay).
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 BAG="${1:-}"
 [ -n "$BAG" ] && [ -d "$BAG" ] || { echo "usage: $0 BAG [--out DIR] [--rate R]" >&2; exit 2; }
 BAG="$(cd "$BAG" && pwd)"
 shift
-OUT="$ROOT/out/replay"; RATE=1.0; PARAMS="$ROOT/experiments/replay.yaml"; NAME=""
+OUT="$ROOT/out/replay"; RATE=1.0; PARAMS="$ROOT/experiments/replay.yaml"; NAME=""; SKIP=1.0
 while [ $# -gt 0 ]; do
   case "$1" in
     --out) OUT="$2"; shift 2 ;;
     --rate) RATE="$2"; shift 2 ;;
     --params) PARAMS="$2"; shift 2 ;;
     --name) NAME="$2"; shift 2 ;;
+    --skip) SKIP="$2"; shift 2 ;;
     *) echo "replay.sh: unknown option $1" >&2; exit 2 ;;
   esac
 done
@@ -77,4 +79,5 @@ echo "replay: playing $BAG at rate $RATE"
   /vslam/debug_image /rosout /parameter_events
 sleep 1.0
 cleanup
-"$ROOT/scripts/ros2run" quad_sim evaluate "$RUN/bag" --name "$NAME" --out "$OUT" --merge
+"$ROOT/scripts/ros2run" quad_sim evaluate "$RUN/bag" --name "$NAME" --out "$OUT" --merge \
+  --skip "$SKIP"

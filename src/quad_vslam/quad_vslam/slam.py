@@ -126,6 +126,7 @@ class Vslam:
         self.q_map_body0 = quat.IDENTITY.copy()
         self.reset_count = -1
         self._next_fid = 0
+        self._cell_turn = 0          # round-robin over the detection grid's cells
         self.reset(quat.IDENTITY)
 
     # -- operations ------------------------------------------------------------------------
@@ -512,13 +513,19 @@ class Vslam:
         rad = int(round(c.min_feature_distance))
         for u, v in keep_uv:
             cv2.circle(mask, (int(round(u)), int(round(v))), rad, 0, -1)
-        # more candidates than needed: those without texture or with a repeat nearby are
-        # skipped, strongest first
-        corners = cv2.goodFeaturesToTrack(image, 4 * want, c.detect_quality,
-                                          c.min_feature_distance, mask=mask, blockSize=5)
+        # Shi-Tomasi corners on the half-resolution image (a quarter of the cost; a feature's
+        # position only has to be good to a pixel, its patch is cut from the full image).
+        # More candidates than needed: those without texture or with a repeat nearby are
+        # skipped, strongest first.
+        small = cv2.pyrDown(image)
+        corners = cv2.goodFeaturesToTrack(small, 4 * want, c.detect_quality,
+                                          c.min_feature_distance / 2.0,
+                                          mask=cv2.resize(mask, small.shape[::-1],
+                                                          interpolation=cv2.INTER_NEAREST),
+                                          blockSize=3)
         if corners is None:
             return np.zeros((0, 2)), 0
-        corners = [uv for uv in corners.reshape(-1, 2).astype(float)
+        corners = [uv for uv in np.round(2.0 * corners.reshape(-1, 2) + 0.5)
                    if self._good_candidate(image, uv)][:want]
         n_need = len(corners) - max(0, c.max_features - len(self.feats))
         replaced = 0
@@ -530,6 +537,20 @@ class Vslam:
             if self._init_feature(image, uv):
                 added.append(uv)
         return np.array(added).reshape(-1, 2), replaced
+
+    def _emptiest_cell(self, w, h, uv, n=3):
+        """(x0, y0, x1, y1) of the grid cell holding the fewest of the pixels uv; ties go
+        round in turn, so that repeated top-ups look everywhere."""
+        counts = np.zeros(n * n, int)
+        if len(uv):
+            i = np.clip((np.asarray(uv)[:, 0] * n / w).astype(int), 0, n - 1)
+            j = np.clip((np.asarray(uv)[:, 1] * n / h).astype(int), 0, n - 1)
+            np.add.at(counts, j * n + i, 1)
+        order = np.roll(np.arange(n * n), -(self._cell_turn % (n * n)))
+        self._cell_turn += 1
+        k = int(order[np.argmin(counts[order])])
+        j, i = divmod(k, n)
+        return i * w // n, j * h // n, (i + 1) * w // n, (j + 1) * h // n
 
     def _good_candidate(self, image, uv):
         """A corner worth a state slot: textured (patch std ≥ 4) and distinctive (no repeat
