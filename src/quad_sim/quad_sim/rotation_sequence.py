@@ -825,83 +825,12 @@ def load_euroc_cam0(path=EUROC, index=0):
 
 
 # -- writing: rosbag2 bag or folder ---------------------------------------------------------
-TOPIC_IMU = '/imu/data_raw'
-TOPIC_IMAGE = '/camera/image_raw'
-TOPIC_INFO = '/camera/camera_info'
-TOPIC_TRUTH = '/sim/ground_truth'
-MAP_FRAME, BODY_FRAME, CAMERA_FRAME = 'map', 'base_link', 'camera_optical'
-# docs/CONTRACT.md: sensor data = best effort, keep last 5; the truth reliable, depth 200
-_QOS = {TOPIC_IMU: ('best_effort', 'volatile', 5), TOPIC_IMAGE: ('best_effort', 'volatile', 5),
-        TOPIC_INFO: ('best_effort', 'volatile', 5), TOPIC_TRUTH: ('reliable', 'volatile', 200)}
-_TYPES = {TOPIC_IMU: 'sensor_msgs/msg/Imu', TOPIC_IMAGE: 'sensor_msgs/msg/Image',
-          TOPIC_INFO: 'sensor_msgs/msg/CameraInfo', TOPIC_TRUTH: 'nav_msgs/msg/Odometry'}
-# same stamp: IMU first, camera info before its image, truth last (as bag_import)
-_ORDER = {TOPIC_IMU: 0, TOPIC_INFO: 1, TOPIC_IMAGE: 2, TOPIC_TRUTH: 3}
-
-
 def _ns(start_ns, t):
     return int(start_ns) + int(round(float(t) * 1e9))
 
 
 def _fmt_ns(ns):
     return f'{int(ns) // 1_000_000_000}.{int(ns) % 1_000_000_000:09d}'
-
-
-class _Messages:
-    """rosbags message objects of the contract's types (no rclpy)."""
-
-    def __init__(self, store):
-        self.store = store
-        self.t = store.types
-
-    def header(self, ns, frame):
-        ns = int(ns)
-        stamp = self.t['builtin_interfaces/msg/Time'](sec=ns // 1_000_000_000,
-                                                      nanosec=ns % 1_000_000_000)
-        return self.t['std_msgs/msg/Header'](stamp=stamp, frame_id=frame)
-
-    def vec(self, v):
-        return self.t['geometry_msgs/msg/Vector3'](x=float(v[0]), y=float(v[1]), z=float(v[2]))
-
-    def quat(self, q):
-        return self.t['geometry_msgs/msg/Quaternion'](x=float(q[0]), y=float(q[1]),
-                                                      z=float(q[2]), w=float(q[3]))
-
-    def imu(self, ns, gyro, accel, gyro_var=0.0, accel_var=0.0):
-        ori_cov = np.zeros(9)
-        ori_cov[0] = -1.0  # REP-145: no orientation
-        return self.t['sensor_msgs/msg/Imu'](
-            header=self.header(ns, BODY_FRAME), orientation=self.quat((0.0, 0.0, 0.0, 1.0)),
-            orientation_covariance=ori_cov, angular_velocity=self.vec(gyro),
-            angular_velocity_covariance=np.diag([gyro_var] * 3).ravel(),
-            linear_acceleration=self.vec(accel),
-            linear_acceleration_covariance=np.diag([accel_var] * 3).ravel())
-
-    def image(self, ns, img):
-        h, w = img.shape
-        return self.t['sensor_msgs/msg/Image'](
-            header=self.header(ns, CAMERA_FRAME), height=int(h), width=int(w), encoding='mono8',
-            is_bigendian=0, step=int(w), data=np.ascontiguousarray(img, np.uint8).reshape(-1))
-
-    def camera_info(self, ns, info):
-        roi = self.t['sensor_msgs/msg/RegionOfInterest'](x_offset=0, y_offset=0, height=0,
-                                                         width=0, do_rectify=False)
-        return self.t['sensor_msgs/msg/CameraInfo'](
-            header=self.header(ns, CAMERA_FRAME), height=info['height'], width=info['width'],
-            distortion_model=info['distortion_model'], d=np.array(info['d'], float),
-            k=np.array(info['k'], float), r=np.array(info['r'], float),
-            p=np.array(info['p'], float), binning_x=0, binning_y=0, roi=roi)
-
-    def odometry(self, ns, q, w_body):
-        t = self.t
-        origin = t['geometry_msgs/msg/Point'](x=0.0, y=0.0, z=0.0)
-        pose = t['geometry_msgs/msg/Pose'](position=origin, orientation=self.quat(q))
-        twist = t['geometry_msgs/msg/Twist'](linear=self.vec((0.0, 0.0, 0.0)),
-                                             angular=self.vec(w_body))
-        return t['nav_msgs/msg/Odometry'](
-            header=self.header(ns, MAP_FRAME), child_frame_id=BODY_FRAME,
-            pose=t['geometry_msgs/msg/PoseWithCovariance'](pose=pose, covariance=np.zeros(36)),
-            twist=t['geometry_msgs/msg/TwistWithCovariance'](twist=twist, covariance=np.zeros(36)))
 
 
 def _progress(label, k, n, quiet):
@@ -915,11 +844,9 @@ def write_bag(seq, out, start_time=1000.0, imu_rate=200.0, imu_kw=None, storage=
 
     Header stamps = start_time + t; bag time = header stamp. /sim/ground_truth at the IMU
     rate (pose of base_link in map, zero position, twist = body rate)."""
-    import shutil
-    from rosbags.rosbag2 import CompressionFormat, CompressionMode, Writer
-    from .bag.common import make_qos, make_typestore, storage_plugin
+    from .bag import messages
+    from .bag.messages import ORDER, TOPIC_IMAGE, TOPIC_IMU, TOPIC_INFO, TOPIC_TRUTH
 
-    out = pathlib.Path(out)
     imu_kw = dict(imu_kw or {})
     gyro_var = float(imu_kw.get('gyro_noise', 0.0)) ** 2
     accel_var = float(imu_kw.get('accel_noise', 0.0)) ** 2
@@ -927,44 +854,29 @@ def write_bag(seq, out, start_time=1000.0, imu_rate=200.0, imu_kw=None, storage=
     w_true = seq.body_rate(t_imu)
     R_true = seq.truth(t_imu)
     start_ns = int(round(float(start_time) * 1e9))
-    events = [(_ns(start_ns, t), 0, TOPIC_IMU, j) for j, t in enumerate(t_imu)]
-    events += [(_ns(start_ns, t), 3, TOPIC_TRUTH, j) for j, t in enumerate(t_imu)]
+    events = [(_ns(start_ns, t), ORDER[TOPIC_IMU], TOPIC_IMU, j) for j, t in enumerate(t_imu)]
+    events += [(_ns(start_ns, t), ORDER[TOPIC_TRUTH], TOPIC_TRUTH, j)
+               for j, t in enumerate(t_imu)]
     for k, t in enumerate(seq.times):
         ns = _ns(start_ns, t)
-        events += [(ns, 1, TOPIC_INFO, k), (ns, 2, TOPIC_IMAGE, k)]
-    events.sort()
-    store = make_typestore()
-    msgs = _Messages(store)
-    writer = Writer(out, version=8, storage_plugin=storage_plugin(storage))
-    if compress:
-        writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
-    writer.open()
-    ok = False
-    try:
-        conns = {tp: writer.add_connection(tp, _TYPES[tp], typestore=store,
-                                           offered_qos_profiles=[make_qos(*_QOS[tp])])
-                 for tp in (TOPIC_IMU, TOPIC_INFO, TOPIC_IMAGE, TOPIC_TRUTH)}
-        counts = {tp: 0 for tp in conns}
-        info = seq.camera.camera_info()
-        for ns, _, topic, i in events:
-            if topic == TOPIC_IMU:
-                m = msgs.imu(ns, gyro[i], accel[i], gyro_var, accel_var)
-            elif topic == TOPIC_TRUTH:
-                m = msgs.odometry(ns, rot_to_quat(R_true[i]), w_true[i])
-            elif topic == TOPIC_INFO:
-                m = msgs.camera_info(ns, info)
-            else:
-                _, img, _, _ = seq.frame(i)
-                m = msgs.image(ns, img)
-                _progress('frame', i, seq.n_frames, quiet)
-            writer.write(conns[topic], ns, store.serialize_cdr(m, _TYPES[topic]))
-            counts[topic] += 1
-        ok = True
-    finally:
-        writer.close()
-        if not ok:
-            shutil.rmtree(out, ignore_errors=True)
-    return counts
+        events += [(ns, ORDER[TOPIC_INFO], TOPIC_INFO, k),
+                   (ns, ORDER[TOPIC_IMAGE], TOPIC_IMAGE, k)]
+    events = [(ns, topic, i) for ns, _, topic, i in sorted(events)]
+    info = seq.camera.camera_info()
+    zero = (0.0, 0.0, 0.0)
+
+    def build(msgs, ns, topic, i):
+        if topic == TOPIC_IMU:
+            return msgs.imu(ns, gyro[i], accel[i], gyro_var, accel_var)
+        if topic == TOPIC_TRUTH:
+            return msgs.odometry(ns, zero, rot_to_quat(R_true[i]), zero, w_true[i])
+        if topic == TOPIC_INFO:
+            return msgs.camera_info(ns, info)
+        _progress('frame', i, seq.n_frames, quiet)
+        return msgs.image(ns, seq.frame(i)[1])
+
+    return messages.write_bag(pathlib.Path(out), (TOPIC_IMU, TOPIC_INFO, TOPIC_IMAGE,
+                                                  TOPIC_TRUTH), events, build, storage, compress)
 
 
 def write_folder(seq, out, start_time=1000.0, imu_rate=200.0, imu_kw=None, masks=False,

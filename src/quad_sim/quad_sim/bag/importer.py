@@ -12,29 +12,14 @@ vslam_node's camera_mount_rpy_deg. No rclpy: the messages are built and serializ
 """
 import argparse
 import pathlib
-import shutil
 import sys
 
 import numpy as np
 
 from . import euroc
-from .common import BagError, make_qos, make_typestore, open_writer
-
-TOPIC_IMU = '/imu/data_raw'
-TOPIC_IMAGE = '/camera/image_raw'
-TOPIC_INFO = '/camera/camera_info'
-TOPIC_TRUTH = '/sim/ground_truth'
-MAP_FRAME, BODY_FRAME, CAMERA_FRAME = 'map', 'base_link', 'camera_optical'
-
-# The contract's QoS: sensor data (best effort, keep last 5); the truth reliable, depth 200.
-QOS = {TOPIC_IMU: ('best_effort', 'volatile', 5), TOPIC_IMAGE: ('best_effort', 'volatile', 5),
-       TOPIC_INFO: ('best_effort', 'volatile', 5), TOPIC_TRUTH: ('reliable', 'volatile', 200)}
-TYPES = {TOPIC_IMU: 'sensor_msgs/msg/Imu', TOPIC_IMAGE: 'sensor_msgs/msg/Image',
-         TOPIC_INFO: 'sensor_msgs/msg/CameraInfo', TOPIC_TRUTH: 'nav_msgs/msg/Odometry'}
-# Order of messages with the same stamp: the IMU sample first (dcm_node's estimate for a
-# frame's time can exist when the frame arrives), the camera info before its image (bag_play
-# --lockstep waits for the answer to the image), the truth last.
-ORDER = (TOPIC_IMU, TOPIC_INFO, TOPIC_IMAGE, TOPIC_TRUTH)
+from . import messages
+from .common import BagError
+from .messages import ORDER, TOPIC_IMAGE, TOPIC_IMU, TOPIC_INFO, TOPIC_TRUTH
 
 # experiments/replay.yaml, plus the mount (scripts/replay.sh --params FILE replaces it).
 PARAMS_TEMPLATE = """\
@@ -55,72 +40,6 @@ PARAMS_TEMPLATE = """\
 """
 
 GRAVITY_CHECK_S = 1.0   # [s] accel averaged over the first second for the "up" check
-
-
-class Messages:
-    """rosbags message objects of the contract's types, serialized to CDR."""
-
-    def __init__(self, store):
-        self.store = store
-        t = store.types
-        self.Time = t['builtin_interfaces/msg/Time']
-        self.Header = t['std_msgs/msg/Header']
-        self.Vector3 = t['geometry_msgs/msg/Vector3']
-        self.Quaternion = t['geometry_msgs/msg/Quaternion']
-        self.Point = t['geometry_msgs/msg/Point']
-        self.Pose = t['geometry_msgs/msg/Pose']
-        self.PoseCov = t['geometry_msgs/msg/PoseWithCovariance']
-        self.Twist = t['geometry_msgs/msg/Twist']
-        self.TwistCov = t['geometry_msgs/msg/TwistWithCovariance']
-        self.Imu = t['sensor_msgs/msg/Imu']
-        self.Image = t['sensor_msgs/msg/Image']
-        self.CameraInfo = t['sensor_msgs/msg/CameraInfo']
-        self.Roi = t['sensor_msgs/msg/RegionOfInterest']
-        self.Odometry = t['nav_msgs/msg/Odometry']
-
-    def header(self, ns, frame):
-        ns = int(ns)
-        return self.Header(stamp=self.Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000),
-                           frame_id=frame)
-
-    def vec(self, v):
-        return self.Vector3(x=float(v[0]), y=float(v[1]), z=float(v[2]))
-
-    def imu(self, ns, gyro, accel):
-        ori_cov = np.zeros(9)
-        ori_cov[0] = -1.0       # no orientation
-        return self.Imu(header=self.header(ns, BODY_FRAME),
-                        orientation=self.Quaternion(x=0.0, y=0.0, z=0.0, w=1.0),
-                        orientation_covariance=ori_cov,
-                        angular_velocity=self.vec(gyro), angular_velocity_covariance=np.zeros(9),
-                        linear_acceleration=self.vec(accel),
-                        linear_acceleration_covariance=np.zeros(9))
-
-    def image(self, ns, img):
-        h, w = img.shape
-        return self.Image(header=self.header(ns, CAMERA_FRAME), height=int(h), width=int(w),
-                          encoding='mono8', is_bigendian=0, step=int(w),
-                          data=np.ascontiguousarray(img, np.uint8).reshape(-1))
-
-    def camera_info(self, ns, info):
-        return self.CameraInfo(
-            header=self.header(ns, CAMERA_FRAME), height=info['height'], width=info['width'],
-            distortion_model=info['distortion_model'], d=np.array(info['d'], float),
-            k=np.array(info['k'], float), r=np.array(info['r'], float),
-            p=np.array(info['p'], float), binning_x=0, binning_y=0,
-            roi=self.Roi(x_offset=0, y_offset=0, height=0, width=0, do_rectify=False))
-
-    def odometry(self, ns, p, q, v_body, w_body):
-        pose = self.Pose(position=self.Point(x=float(p[0]), y=float(p[1]), z=float(p[2])),
-                         orientation=self.Quaternion(x=float(q[0]), y=float(q[1]),
-                                                     z=float(q[2]), w=float(q[3])))
-        twist = self.Twist(linear=self.vec(v_body), angular=self.vec(w_body))
-        return self.Odometry(header=self.header(ns, MAP_FRAME), child_frame_id=BODY_FRAME,
-                             pose=self.PoseCov(pose=pose, covariance=np.zeros(36)),
-                             twist=self.TwistCov(twist=twist, covariance=np.zeros(36)))
-
-    def cdr(self, msg):
-        return self.store.serialize_cdr(msg, msg.__msgtype__)
 
 
 class Conversion:
@@ -162,13 +81,14 @@ class Conversion:
 
     def events(self):
         """(ns, topic, index) of every message, in bag order."""
-        ev = [(int(self.ds.imu.ns[i]), 0, TOPIC_IMU, i) for i in self.imu_idx]
+        ev = [(int(self.ds.imu.ns[i]), ORDER[TOPIC_IMU], TOPIC_IMU, i) for i in self.imu_idx]
         for i in self.image_idx:
             ns = int(self.ds.image_ns[i])
-            ev.append((ns, 1, TOPIC_INFO, i))
-            ev.append((ns, 2, TOPIC_IMAGE, i))
+            ev.append((ns, ORDER[TOPIC_INFO], TOPIC_INFO, i))
+            ev.append((ns, ORDER[TOPIC_IMAGE], TOPIC_IMAGE, i))
         if self.ds.truth is not None:
-            ev += [(int(self.ds.truth.ns[i]), 3, TOPIC_TRUTH, i) for i in self.truth_idx]
+            ev += [(int(self.ds.truth.ns[i]), ORDER[TOPIC_TRUTH], TOPIC_TRUTH, i)
+                   for i in self.truth_idx]
         ev.sort()
         return [(ns, topic, i) for ns, _, topic, i in ev]
 
@@ -183,38 +103,25 @@ class Conversion:
 
 def write_bag(conv, out, storage='mcap', compress=False, progress=True):
     """Write conv into the bag directory `out`; returns {topic: count}."""
-    store = make_typestore()
-    msgs = Messages(store)
-    writer = open_writer(out, storage, compress)
-    ok = False
-    try:
-        conns = {t: writer.add_connection(t, TYPES[t], typestore=store,
-                                          offered_qos_profiles=[make_qos(*QOS[t])])
-                 for t in conv.topics()}
-        counts = {t: 0 for t in conns}
-        info = conv.ds.camera.camera_info() if len(conv.image_idx) else None
-        ds = conv.ds
-        events = conv.events()
-        for k, (ns, topic, i) in enumerate(events):
-            if topic == TOPIC_IMU:
-                m = msgs.imu(ns, conv.gyro[i], conv.accel[i])
-            elif topic == TOPIC_INFO:
-                m = msgs.camera_info(ns, info)
-            elif topic == TOPIC_IMAGE:
-                m = msgs.image(ns, ds.image(i))
-            else:
-                m = msgs.odometry(ns, ds.truth.p[i], conv.truth_q[i], conv.truth_v[i],
-                                  conv.truth_w[i])
-            writer.write(conns[topic], ns, msgs.cdr(m))
-            counts[topic] += 1
-            if progress and k % 5000 == 4999:
-                sys.stderr.write(f'[bag_import] {100 * (k + 1) / len(events):5.1f} %\n')
-        ok = True
-    finally:
-        writer.close()
-        if not ok:
-            shutil.rmtree(out, ignore_errors=True)
-    return counts
+    info = conv.ds.camera.camera_info() if len(conv.image_idx) else None
+    ds = conv.ds
+
+    def build(msgs, ns, topic, i):
+        if topic == TOPIC_IMU:
+            return msgs.imu(ns, conv.gyro[i], conv.accel[i])
+        if topic == TOPIC_INFO:
+            return msgs.camera_info(ns, info)
+        if topic == TOPIC_IMAGE:
+            return msgs.image(ns, ds.image(i))
+        return msgs.odometry(ns, ds.truth.p[i], conv.truth_q[i], conv.truth_v[i],
+                             conv.truth_w[i])
+
+    def report(k, n):
+        if progress and k % 5000 == 4999:
+            sys.stderr.write(f'[bag_import] {100 * (k + 1) / n:5.1f} %\n')
+
+    return messages.write_bag(out, conv.topics(), conv.events(), build, storage, compress,
+                              report)
 
 
 def params_text(rpy_deg, source, bag, use_mag=False):
