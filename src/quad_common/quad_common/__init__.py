@@ -1,0 +1,1 @@
+"""What every quad-vision package needs once (see README.md)."""

@@ -1,0 +1,75 @@
+"""The project's one rotation implementation against scipy, and the x,y,z,w boundary."""
+import math
+
+import numpy as np
+import pytest
+from quad_common import rotations as rot
+from scipy.spatial.transform import Rotation
+
+
+def _random_q(rng):
+    return rot.normalize(rng.normal(size=4))
+
+
+def test_matrix_quaternion_round_trip_and_scipy():
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        q = _random_q(rng)
+        R = rot.to_rotation(q)
+        assert np.allclose(R, Rotation.from_quat(rot.to_xyzw(q)).as_matrix(), atol=1e-12)
+        q2 = rot.from_rotation(R)
+        assert q2[0] >= 0
+        assert np.allclose(q2, rot.canonical(q), atol=1e-12)
+
+
+def test_product_composes_rotations():
+    rng = np.random.default_rng(1)
+    for _ in range(50):
+        a, b = _random_q(rng), _random_q(rng)
+        assert np.allclose(rot.to_rotation(rot.mul(a, b)),
+                           rot.to_rotation(a) @ rot.to_rotation(b), atol=1e-12)
+        assert np.allclose(rot.mul(a, b), rot.right_matrix(b) @ a, atol=1e-12)
+        assert np.allclose(rot.mul(a, rot.conj(a)), rot.IDENTITY, atol=1e-12)
+
+
+def test_euler_zyx_matches_scipy_and_rep103_signs():
+    rng = np.random.default_rng(2)
+    for _ in range(100):
+        r, p, y = rng.uniform(-3, 3), rng.uniform(-1.5, 1.5), rng.uniform(-3, 3)
+        q = rot.from_euler_rpy(r, p, y)
+        ref = Rotation.from_euler('ZYX', [y, p, r]).as_quat()
+        assert np.allclose(rot.to_xyzw(q), ref, atol=1e-12) or \
+            np.allclose(rot.to_xyzw(q), -ref, atol=1e-12)
+        assert np.allclose(rot.to_euler_rpy(q), [r, p, y], atol=1e-9)
+    # positive pitch about +y (left) puts the nose (body +x) down in ENU (z up)
+    nose = rot.to_rotation(rot.from_euler_rpy(0.0, 0.3, 0.0)) @ [1.0, 0.0, 0.0]
+    assert nose[2] < 0
+    # positive yaw about +z (up) turns the nose to +y (left)
+    nose = rot.to_rotation(rot.from_euler_rpy(0.0, 0.0, 0.3)) @ [1.0, 0.0, 0.0]
+    assert nose[1] > 0
+
+
+def test_rotvec_and_angle():
+    w = np.array([0.3, -0.2, 0.5])
+    q = rot.from_rotvec(w)
+    assert np.allclose(rot.to_rotvec(q), w, atol=1e-12)
+    assert math.isclose(rot.angle_between(rot.IDENTITY, q), np.linalg.norm(w), abs_tol=1e-12)
+    assert np.allclose(rot.skew(w) @ [1.0, 2.0, 3.0], np.cross(w, [1.0, 2.0, 3.0]))
+
+
+def test_euler_rates_round_trip():
+    rates = rot.euler_rates_to_body(0.2, -0.4, 0.1, 0.3, -0.5)
+    assert np.allclose(rot.body_to_euler_rates(0.2, -0.4, *rates), [0.1, 0.3, -0.5])
+
+
+def test_message_boundary_order():
+    q = np.array([0.9, 0.1, 0.2, 0.3])
+    assert list(rot.to_xyzw(q)) == [0.1, 0.2, 0.3, 0.9]
+    assert list(rot.from_xyzw(rot.to_xyzw(q))) == list(q)
+
+
+def test_bad_quaternion():
+    with pytest.raises(ValueError):
+        rot.normalize([0.0, 0.0, 0.0, 0.0])
+    with pytest.raises(ValueError):
+        rot.normalize([float('nan'), 0.0, 0.0, 1.0])
