@@ -30,3 +30,10 @@ def test_check_types_and_ranges():
         count.check(True)
     with pytest.raises(ValueError, match='type'):
         count.check(1.5)
+
+
+def test_contract_switch():
+    from quad_common import contract as c
+    assert c.switch_high([1500] * 6, c.RC_SOURCE)
+    assert not c.switch_high([1499] * 6, c.RC_SOURCE)
+    assert not c.switch_high([2000] * 4, c.RC_SOURCE)      # channel absent = low
