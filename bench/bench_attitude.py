@@ -29,6 +29,7 @@ Run:  python bench/bench_attitude.py [--duration 60] [--quick]
 Writes out/bench/bench_attitude.json.
 """
 import argparse
+import inspect
 import json
 import math
 import pathlib
@@ -39,11 +40,27 @@ import imufusion
 import numpy as np
 from quad_attitude import controller as ctl
 from quad_attitude import dcm
+from quad_sim.dynamics import Quadrotor
 from quad_sim.params import MotorParams, VehicleParams
 from quad_sim.pilot import Scenario
-from quad_sim.rotations import quat_to_euler
 from quad_sim.sensors import ImuNoise
 from quad_sim.simulator import SimConfig, Simulator
+
+# quad_sim's state quaternion: x, y, z, w before the quad_common refactor, w, x, y, z after;
+# the logs here always hold x, y, z, w.
+SIM_WXYZ = tuple(inspect.signature(Quadrotor.reset).parameters['q'].default) == \
+    (1.0, 0.0, 0.0, 0.0)
+
+
+def sim_q_xyzw(q):
+    """quad_sim's state quaternion as (x, y, z, w)."""
+    return np.array([q[1], q[2], q[3], q[0]]) if SIM_WXYZ else np.array(q, dtype=float)
+
+
+def quat_to_euler(q):
+    """(roll, pitch, yaw) ZYX [rad] of an (x, y, z, w) quaternion."""
+    return dcm.euler_zyx(dcm.matrix_from_quat(q))
+
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 SKIP_S = 5.0
@@ -66,7 +83,7 @@ def _collect(sim, t_end, on_imu=None):
             gyro.append(g)
             accel.append(a)
             mag.append(m)
-            q_true.append(np.array(sim.quad.q))
+            q_true.append(sim_q_xyzw(sim.quad.q))
             if on_imu is not None:
                 on_imu(sim)
         sim.step()
@@ -105,7 +122,8 @@ def free_log(duration, seed):
     def control(s):
         ch = s.rc_sample()
         ref = ctl.rc_reference(ch, st['c'].yaw_ref, 0.005, p)
-        st['c'], out = ctl.step(st['c'], quat_to_euler(s.quad.q), s.quad.w, ref, ch[2], 0.005, p)
+        st['c'], out = ctl.step(st['c'], quat_to_euler(sim_q_xyzw(s.quad.q)), s.quad.w, ref,
+                                ch[2], 0.005, p)
         s.set_command(out.pwm_us, out.armed)
 
     log = _collect(sim, duration, control)

@@ -70,6 +70,42 @@ class DcmParams:
     # True adds the S(d)^2/2 term of the exponential, cutting the per-step error from
     # O(d^2) to O(d^3) for a handful of extra multiplications.
     second_order: bool = True
+    # -- estimator mode ----------------------------------------------------------------
+    # 'robust' (default): the thesis DCM (same kinematics, renormalisation and PI drift
+    # correction) with three additions, each switched off in 'thesis' mode:
+    #   1. bias start-up: during the first `startup_time` s the gyro is averaged while the
+    #      vehicle is still (the mean is the bias, used as the initial omega_I) and the
+    #      attitude is pulled to the accelerometer with `kp_startup`;
+    #   2. adaptive accelerometer trust: w = 1 / (1 + v / accel_noise^2 + c / accel_error_ref^2)
+    #      with v the low-passed (|a|/g - 1)^2 (vibration, thrust changes) and c the
+    #      low-passed |e_rp|^2 (disagreement of the accelerometer with the gyro-propagated
+    #      attitude: manoeuvres, thrust-only accelerometer in flight); both over `trust_tau`.
+    #      kp_eff = kp_min + (kp_rp - kp_min) w: in flight the accelerometer is a slow
+    #      reference, at rest or on a stand a fast one;
+    #   3. rate gating of the bias integral: ki_eff = ki_rp w (w + (1 - w)(1 - |omega| /
+    #      ki_rate_band)+), so with a distrusted accelerometer the bias is learned when the
+    #      vehicle is not rotating;
+    #   4. accelerometer misalignment estimate delta (a small body-fixed rotation, |delta_i|
+    #      <= align_limit): the measured direction is corrected to u + delta x u and delta
+    #      adapts with -k_align w (omega x e_rp), observable once the vehicle rotates.
+    # 'thesis': eq. 3.32-3.49 as before (fixed PI gains, per-sample magnitude weight).
+    mode: str = 'robust'
+    startup_time: float = 3.0      # start-up phase length [s] (0 = none)
+    kp_startup: float = 2.0        # roll/pitch P gain in the start-up phase [rad/s per rad]
+    still_rate: float = 0.03       # low-passed gyro deviation that ends 'still' [rad/s]
+    kp_min: float = 0.2            # roll/pitch P gain floor at zero accelerometer trust [rad/s]
+    accel_noise: float = 0.02      # |a|/g - 1 RMS at which the vibration halves the trust [-]
+    accel_error_ref: float = 0.015  # RMS roll/pitch disagreement that halves the trust [rad]
+    trust_tau: float = 1.0         # time constant of the trust statistics [s]
+    ki_rate_band: float = 0.3      # |omega| at which the bias integral stops [rad/s]
+    k_align: float = 6.0           # accelerometer misalignment adaptation gain [1/rad]
+    align_limit: float = 0.05      # max accelerometer misalignment estimate per axis [rad]
+
+
+MODES = ('robust', 'thesis')
+STILL_TAU = 0.1         # gyro low-pass time constant of the stillness test [s]
+STILL_MIN = 40          # samples needed for a start-up bias estimate [-]
+STILL_BLOCK = 0.25      # block length of the start-up average [s]
 
 
 class DcmState(NamedTuple):
@@ -79,7 +115,16 @@ class DcmState(NamedTuple):
     omega_i: tuple       # integral term of the drift PI = -gyro bias estimate [rad/s]
     accel_f: tuple       # low-pass-filtered accelerometer, body [m/s^2]
     omega: tuple         # last drift-corrected angular rate, body [rad/s]
-    accel_weight: float  # last accelerometer weight [-]
+    accel_weight: float  # last accelerometer weight [-] (robust mode: the trust w)
+    # robust mode only (defaults: start of the start-up phase)
+    t: float = 0.0               # time since the start [s]
+    vib: float = 0.0             # low-passed (|a|/g - 1)^2 [-]
+    err: float = 0.0             # low-passed |e_rp|^2 [rad^2]
+    gyro_lp: tuple = None        # low-passed gyro of the stillness test [rad/s]
+    still_sum: tuple = (0.0,) * 13  # gyro sums while still (see _update_robust) [rad/s]
+    still_n: int = 0             # 0 while averaging the start-up bias, -1 once closed
+    align: tuple = (0.0, 0.0, 0.0)  # accelerometer misalignment estimate (small rotation) [rad]
+    err_mean: tuple = (0.0, 0.0, 0.0)  # low-passed e_rp [rad]
 
 
 def _norm3(x, y, z):
@@ -144,8 +189,18 @@ def update(state: DcmState, gyro: Sequence[float], accel: Sequence[float],
     """One DCM step. gyro [rad/s], accel [m/s^2] (specific force), mag [any unit] in body.
 
     ``mag = None`` skips the yaw correction for this sample. ``dt`` [s] must be > 0; inputs
-    must be finite (see ``sample_problem``).
+    must be finite (see ``sample_problem``). ``params.mode`` selects the robust (default) or
+    the thesis (eq. 3.32-3.49) drift correction; both share the kinematics.
     """
+    if params.mode == 'thesis':
+        return _update_thesis(state, gyro, accel, mag, dt, params)
+    return _update_robust(state, gyro, accel, mag, dt, params)
+
+
+def _update_thesis(state: DcmState, gyro: Sequence[float], accel: Sequence[float],
+                   mag: Optional[Sequence[float]], dt: float,
+                   params: DcmParams = DcmParams()) -> DcmState:
+    """Thesis drift correction (eq. 3.32-3.49): fixed PI gains on the accel error."""
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = state.r
     gx, gy, gz = gyro
     ax, ay, az = accel
@@ -205,6 +260,15 @@ def update(state: DcmState, gyro: Sequence[float], accel: Sequence[float],
     wx, wy, wz = gx + oix, gy + oiy, gz + oiz   # drift-corrected gyro (bias removed)
     dx, dy, dz = (wx + px) * dt, (wy + py) * dt, (wz + pz) * dt
 
+    x0, x1, x2, y0, y1, y2, z0, z1, z2 = _propagate(
+        r00, r01, r02, r10, r11, r12, r20, r21, r22, dx, dy, dz, params.second_order)
+    return DcmState((x0, x1, x2, y0, y1, y2, z0, z1, z2), (oix, oiy, oiz),
+                    (fx, fy, fz), (wx, wy, wz), w)
+
+
+def _propagate(r00, r01, r02, r10, r11, r12, r20, r21, r22, dx, dy, dz, second_order):
+    """Kinematic update of R by the rotation d = omega dt, then orthogonalisation and
+    renormalisation (eq. 3.32 and the normalisation step of thesis 3.2); rows as 9 floats."""
     # Kinematics (eq. 3.32): R <- R [[1,-dz,dy],[dz,1,-dx],[-dy,dx,1]]
     a00 = r00 + r01 * dz - r02 * dy
     a01 = r01 - r00 * dz + r02 * dx
@@ -212,7 +276,7 @@ def update(state: DcmState, gyro: Sequence[float], accel: Sequence[float],
     a10 = r10 + r11 * dz - r12 * dy
     a11 = r11 - r10 * dz + r12 * dx
     a12 = r12 + r10 * dy - r11 * dx
-    if params.second_order:
+    if second_order:
         # + R S^2/2 with S^2 = d d^T - |d|^2 I
         h = 0.5 * (dx * dx + dy * dy + dz * dz)
         u0 = 0.5 * (r00 * dx + r01 * dy + r02 * dz)
@@ -237,8 +301,141 @@ def update(state: DcmState, gyro: Sequence[float], accel: Sequence[float],
     k = 0.5 * (3.0 - (z0 * z0 + z1 * z1 + z2 * z2))
     z0, z1, z2 = k * z0, k * z1, k * z2
 
-    return DcmState((x0, x1, x2, y0, y1, y2, z0, z1, z2), (oix, oiy, oiz),
-                    (fx, fy, fz), (wx, wy, wz), w)
+    return x0, x1, x2, y0, y1, y2, z0, z1, z2
+
+
+def _update_robust(state, gyro, accel, mag, dt, params):
+    """Robust drift correction (see DcmParams): start-up bias, adaptive trust, rate gating."""
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = state.r
+    gx, gy, gz = gyro
+    ax, ay, az = accel
+    p = params
+    t = state.t + dt
+    oix, oiy, oiz = state.omega_i
+    an = math.sqrt(ax * ax + ay * ay + az * az)
+    dev = an / p.gravity - 1.0
+    # magnitude weight of the thesis (free fall, gross accelerations)
+    wm = 1.0 - abs(dev) / p.accel_weight_band
+    wm = 0.0 if wm < 0.0 else (1.0 if wm > 1.0 else wm)
+    # Roll/pitch error e_rp = a_hat x r_z (as in the thesis mode), body frame.
+    ex = ey = ez = 0.0
+    dlx, dly, dlz = state.align
+    if an > 1e-6:
+        ux, uy, uz = ax / an, ay / an, az / an
+        # misalignment-corrected direction u + delta x u
+        ux, uy, uz = ux + dly * uz - dlz * uy, uy + dlz * ux - dlx * uz, uz + dlx * uy - dly * ux
+        ex = uy * r22 - uz * r21
+        ey = uz * r20 - ux * r22
+        ez = ux * r21 - uy * r20
+    al = dt / p.trust_tau if dt < p.trust_tau else 1.0
+    vib = state.vib + al * (dev * dev - state.vib)
+    # disagreement = the fluctuating part of e_rp (about its low-passed mean): a steady
+    # error is the estimate's own (a bias, a bad start) and must be corrected, not distrusted
+    mx_, my_, mz_ = state.err_mean
+    mx_ += al * (ex - mx_)
+    my_ += al * (ey - my_)
+    mz_ += al * (ez - mz_)
+    dx_, dy_, dz_ = ex - mx_, ey - my_, ez - mz_
+    err = state.err + al * (dx_ * dx_ + dy_ * dy_ + dz_ * dz_ - state.err)
+    still_n, still_sum, glp = state.still_n, state.still_sum, state.gyro_lp
+    kiy = 0.0
+    close = False
+    if t <= p.startup_time:
+        # Start-up: fast P correction, the gyro averaged while still (bias = mean).
+        kp_e, ki_e, w = p.kp_startup * wm, 0.0, wm
+        if still_n == 0:
+            if glp is None:
+                glp = (gx, gy, gz)
+            else:
+                ag = dt / STILL_TAU if dt < STILL_TAU else 1.0
+                glp = (glp[0] + ag * (gx - glp[0]), glp[1] + ag * (gy - glp[1]),
+                       glp[2] + ag * (gz - glp[2]))
+            if abs(dev) < 0.1:      # skip free fall / spin-up samples, do not stop on them
+                # still_sum = committed (x, y, z, n), previous block (x, y, z, n), current
+                # block (x, y, z, n), current block start [s]. The bias is the mean of the
+                # committed blocks: the block before the motion was detected (the low-pass
+                # lag, a slow start of motion) is left out.
+                c, q, b, bt = still_sum[0:4], still_sum[4:8], still_sum[8:12], still_sum[12]
+                n = c[3] + q[3] + b[3]
+                if n >= 10:
+                    mx = (c[0] + q[0] + b[0]) / n
+                    my = (c[1] + q[1] + b[1]) / n
+                    mz = (c[2] + q[2] + b[2]) / n
+                    close = _norm3(glp[0] - mx, glp[1] - my, glp[2] - mz) > p.still_rate
+                if not close:
+                    b = (b[0] + gx, b[1] + gy, b[2] + gz, b[3] + 1)
+                    if t - bt >= STILL_BLOCK:
+                        c = (c[0] + q[0], c[1] + q[1], c[2] + q[2], c[3] + q[3])
+                        q, b, bt = b, (0.0, 0.0, 0.0, 0), t
+                    still_sum = c + q + b + (bt,)
+    else:
+        an2, ae2 = p.accel_noise, p.accel_error_ref
+        w = wm / (1.0 + vib / (an2 * an2) + err / (ae2 * ae2))
+        kp_e = p.kp_min * wm + (p.kp_rp - p.kp_min) * w
+        wx, wy, wz = gx + oix, gy + oiy, gz + oiz
+        rate = math.sqrt(wx * wx + wy * wy + wz * wz)
+        wr = 1.0 - rate / p.ki_rate_band
+        wr = 0.0 if wr < 0.0 else wr
+        # rate gating in proportion to the distrust: a trusted accelerometer (a stand) keeps
+        # the integral of the thesis while rotating
+        wr = w + (1.0 - w) * wr
+        ki_e = p.ki_rp * w * wr
+        kiy = p.ki_yaw * wr
+        if p.k_align != 0.0:
+            # A body-fixed misalignment delta of the accelerometer, under rotation, needs a
+            # correction kp e ~ omega x delta that a constant bias cannot give (it looks
+            # like a bias that changes with the rate): delta follows the gradient of |e|^2,
+            # d delta/dt = -k_align w (omega x e), learned as fast as the trust allows.
+            ka, la = -p.k_align * w * dt, p.align_limit
+            dlx += ka * (wy * ez - wz * ey)
+            dly += ka * (wz * ex - wx * ez)
+            dlz += ka * (wx * ey - wy * ex)
+            dlx = la if dlx > la else (-la if dlx < -la else dlx)
+            dly = la if dly > la else (-la if dly < -la else dly)
+            dlz = la if dlz > la else (-la if dlz < -la else dlz)
+    if still_n == 0 and (close or t > p.startup_time):
+        # the average is closed (motion or end of start-up): it becomes the bias estimate
+        n = still_sum[3]
+        if n >= STILL_MIN:
+            lim = p.integral_limit
+            oix = min(max(-still_sum[0] / n, -lim), lim)
+            oiy = min(max(-still_sum[1] / n, -lim), lim)
+            oiz = min(max(-still_sum[2] / n, -lim), lim)
+        still_n = -1
+    px, py, pz = kp_e * ex, kp_e * ey, kp_e * ez
+    ix, iy, iz = ki_e * ex, ki_e * ey, ki_e * ez
+
+    # Yaw error from the tilt-compensated magnetometer (as in the thesis mode).
+    if mag is not None and p.use_mag:
+        mx, my, mz = mag
+        hx = r00 * mx + r01 * my + r02 * mz
+        hy = r10 * mx + r11 * my + r12 * mz
+        hn = math.sqrt(hx * hx + hy * hy)
+        if hn > 0.0:
+            dec = p.declination
+            e_w = (hx * math.cos(dec) - hy * math.sin(dec)) / hn
+            kpy, kiy = p.kp_yaw * e_w, kiy * e_w
+            px += kpy * r20
+            py += kpy * r21
+            pz += kpy * r22
+            ix += kiy * r20
+            iy += kiy * r21
+            iz += kiy * r22
+
+    lim = p.integral_limit
+    oix += ix * dt
+    oiy += iy * dt
+    oiz += iz * dt
+    oix = lim if oix > lim else (-lim if oix < -lim else oix)
+    oiy = lim if oiy > lim else (-lim if oiy < -lim else oiy)
+    oiz = lim if oiz > lim else (-lim if oiz < -lim else oiz)
+    wx, wy, wz = gx + oix, gy + oiy, gz + oiz
+    x0, x1, x2, y0, y1, y2, z0, z1, z2 = _propagate(
+        r00, r01, r02, r10, r11, r12, r20, r21, r22,
+        (wx + px) * dt, (wy + py) * dt, (wz + pz) * dt, p.second_order)
+    return DcmState((x0, x1, x2, y0, y1, y2, z0, z1, z2), (oix, oiy, oiz), (ax, ay, az),
+                    (wx, wy, wz), w, t, vib, err, glp, still_sum, still_n, (dlx, dly, dlz),
+                    (mx_, my_, mz_))
 
 
 # -- input checks -------------------------------------------------------------------------

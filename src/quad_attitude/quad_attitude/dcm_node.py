@@ -17,7 +17,7 @@ from quad_attitude import dcm
 from quad_attitude import startup
 from quad_attitude.startup import describe as _desc, GAP_LOG_PERIOD
 from rclpy.node import Node
-from rclpy.qos import qos_profile_sensor_data, QoSProfile
+from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu, MagneticField
 
 
@@ -45,7 +45,35 @@ class DcmNode(Node):
             use_mag=f('use_mag', dp.use_mag, _desc('use the magnetometer for yaw')),
             second_order=f('second_order', dp.second_order,
                            _desc('second-order kinematic update (false = thesis eq. 3.32)')),
+            mode=f('mode', dp.mode, _desc("drift correction: 'robust' or 'thesis' "
+                                          '(eq. 3.32-3.49, fixed PI gains)')),
+            startup_time=f('startup_time', dp.startup_time, _desc(
+                'robust: start-up phase (gyro bias averaged while still) [s]', 0.0, 60.0)),
+            kp_startup=f('kp_startup', dp.kp_startup, _desc(
+                'robust: roll/pitch P gain in the start-up phase [rad/s per rad]', 0.0, 100.0)),
+            still_rate=f('still_rate', dp.still_rate, _desc(
+                'robust: low-passed gyro deviation that ends the still average [rad/s]',
+                0.0, 10.0)),
+            kp_min=f('kp_min', dp.kp_min, _desc(
+                'robust: roll/pitch P gain at zero accelerometer trust [rad/s per rad]',
+                0.0, 100.0)),
+            accel_noise=f('accel_noise', dp.accel_noise, _desc(
+                'robust: |a|/g - 1 RMS that halves the accelerometer trust [-]', 1e-6, 10.0)),
+            accel_error_ref=f('accel_error_ref', dp.accel_error_ref, _desc(
+                'robust: roll/pitch disagreement RMS that halves the trust [rad]', 1e-6, 10.0)),
+            trust_tau=f('trust_tau', dp.trust_tau, _desc(
+                'robust: time constant of the trust statistics [s]', 1e-3, 100.0)),
+            ki_rate_band=f('ki_rate_band', dp.ki_rate_band, _desc(
+                'robust: body rate at which the bias integral stops [rad/s]', 1e-6, 100.0)),
+            k_align=f('k_align', dp.k_align, _desc(
+                'robust: accelerometer misalignment adaptation gain [1/rad], 0 = off',
+                0.0, 1000.0)),
+            align_limit=f('align_limit', dp.align_limit, _desc(
+                'robust: max accelerometer misalignment estimate per axis [rad]', 0.0, 0.5)),
         )
+        if p['mode'].value not in dcm.MODES:
+            raise ValueError(
+                f"parameter mode = {p['mode'].value!r} must be one of {', '.join(dcm.MODES)}")
         self.params = dcm.DcmParams(**{k: v.value for k, v in p.items()})
         self.max_dt = f('max_dt', 0.1, _desc(
             'longer stamp gaps are not integrated [s]', 0.001, 10.0)).value
@@ -79,10 +107,17 @@ class DcmNode(Node):
         self.mags = collections.deque(maxlen=50)
         self._warned = set()
         self._gap_logged = None     # (stamp, gap) of the last gap warning [s]
-        self.pub = self.create_publisher(Imu, '/imu/data', qos_profile_sensor_data)
         # Best effort like every sensor stream, but with room for 0.5 s of samples: the filter
         # integrates every sample, so a callback delayed by a busy CPU must not lose any.
-        sensor_queue = QoSProfile(depth=100, reliability=qos_profile_sensor_data.reliability,
+        # `reliable: true` (replays, tests in lockstep) makes /imu/data_raw, /imu/mag and
+        # /imu/data reliable instead.
+        reliable = f('reliable', False, _desc(
+            'reliable QoS on /imu/data_raw, /imu/mag and /imu/data (lockstep replay)')).value
+        rel = ReliabilityPolicy.RELIABLE if reliable else qos_profile_sensor_data.reliability
+        self.pub = self.create_publisher(
+            Imu, '/imu/data', QoSProfile(depth=100, reliability=rel) if reliable
+            else qos_profile_sensor_data)
+        sensor_queue = QoSProfile(depth=100, reliability=rel,
                                   durability=qos_profile_sensor_data.durability)
         self.create_subscription(Imu, '/imu/data_raw', self.on_imu, sensor_queue)
         self.create_subscription(MagneticField, '/imu/mag', self.on_mag, sensor_queue)

@@ -73,20 +73,22 @@ def test_initial_state_rejects_zero_accel():
         dcm.initial_state([0, 0, 0])
 
 
-def test_converges_static_from_wrong_start():
+@pytest.mark.parametrize('mode', dcm.MODES)
+def test_converges_static_from_wrong_start(mode):
     r_true = dcm.matrix_from_euler(0.2, -0.3, 0.8)
     n, dt = 5000, 0.005     # 25 s: the integral term winds up while the error is large
     rs, gyro, accel, mag = _trajectory(n, dt, lambda t: (0, 0, 0), r0=r_true,
                                        gyro_sd=0.002, acc_sd=0.05, mag_sd=2e-7)
     st = dcm.state_from_matrix(np.eye(3))    # 0.2/0.3/0.8 rad off
-    fast = dcm.DcmParams(kp_rp=1.0, ki_rp=0.2, kp_yaw=1.0, ki_yaw=0.2)
+    fast = dcm.DcmParams(kp_rp=1.0, ki_rp=0.2, kp_yaw=1.0, ki_yaw=0.2, mode=mode)
     out, _, _ = dcm.run(gyro, accel, mag, dt, fast, state=st)
     assert _angle_err(out[0], r_true) > 30
     errs = [_angle_err(out[k], r_true) for k in range(n - 200, n)]
     assert max(errs) < 0.5
 
 
-def test_tracks_rotation_with_bias_and_learns_bias():
+@pytest.mark.parametrize('mode', dcm.MODES)
+def test_tracks_rotation_with_bias_and_learns_bias(mode):
     bias = np.array([0.02, -0.015, 0.01])
     n, dt = 12000, 0.005    # 60 s
 
@@ -95,14 +97,15 @@ def test_tracks_rotation_with_bias_and_learns_bias():
 
     rs, gyro, accel, mag = _trajectory(n, dt, rate, bias=bias, gyro_sd=0.003,
                                        acc_sd=0.05, mag_sd=2e-7)
-    out, b_est, _ = dcm.run(gyro, accel, mag, dt)
+    out, b_est, _ = dcm.run(gyro, accel, mag, dt, dcm.DcmParams(mode=mode))
     errs = np.array([_angle_err(out[k], rs[k]) for k in range(0, n, 10)])
     assert errs[len(errs) // 2:].max() < 1.5     # after 30 s
     assert np.sqrt(np.mean(errs[len(errs) // 2:] ** 2)) < 0.6
     np.testing.assert_allclose(b_est[-2000:].mean(axis=0), bias, atol=0.004)
     # pure gyro integration of the same data drifts far more
     st = dcm.state_from_matrix(rs[0])
-    free, _, _ = dcm.run(gyro, accel, None, dt, dcm.DcmParams(kp_rp=0, ki_rp=0), state=st)
+    free, _, _ = dcm.run(gyro, accel, None, dt, dcm.DcmParams(kp_rp=0, ki_rp=0, mode='thesis'),
+                         state=st)
     assert _angle_err(free[-1], rs[-1]) > 20
 
 
@@ -110,7 +113,7 @@ def test_tracks_rotation_with_bias_and_learns_bias():
 def test_orthonormality_maintained(second_order, max_err):
     n, dt = 20000, 0.005    # 100 s at 4-5 rad/s, no drift correction
     rs, gyro, accel, mag = _trajectory(n, dt, lambda t: (2.0, -3.0, 4.0 * math.sin(t)))
-    p = dcm.DcmParams(kp_rp=0, ki_rp=0, use_mag=False, second_order=second_order)
+    p = dcm.DcmParams(kp_rp=0, ki_rp=0, use_mag=False, second_order=second_order, mode='thesis')
     out, _, _ = dcm.run(gyro, accel, mag, dt, p,
                         state=dcm.state_from_matrix(rs[0] @ _rodrigues(gyro[0], -dt)))
     ortho = np.abs(np.einsum('nij,nkj->nik', out, out) - np.eye(3)).max()
@@ -122,27 +125,30 @@ def test_orthonormality_maintained(second_order, max_err):
         assert _angle_err(out[-1], rs[-1]) < max_err
 
 
-def test_accel_weight_backs_off():
+@pytest.mark.parametrize('mode', dcm.MODES)
+def test_accel_weight_backs_off(mode):
     st = dcm.state_from_matrix(np.eye(3))
     tilt = dcm.matrix_from_euler(0.3, 0, 0)
     a = tilt.T @ [0, 0, G]
-    s1 = dcm.update(st, (0, 0, 0), a, None, 0.01)
+    p = dcm.DcmParams(mode=mode)
+    s1 = dcm.update(st, (0, 0, 0), a, None, 0.01, p)
     assert s1.accel_weight == pytest.approx(1.0)
-    s2 = dcm.update(st, (0, 0, 0), 2.0 * a, None, 0.01)     # 2 g: no roll/pitch correction
+    s2 = dcm.update(st, (0, 0, 0), 2.0 * a, None, 0.01, p)     # 2 g: no roll/pitch correction
     assert s2.accel_weight == 0.0
     np.testing.assert_allclose(dcm.matrix(s2), np.eye(3), atol=1e-12)
-    s3 = dcm.update(st, (0, 0, 0), 1.25 * a, None, 0.01)
+    s3 = dcm.update(st, (0, 0, 0), 1.25 * a, None, 0.01, p)
     assert s3.accel_weight == pytest.approx(0.5)
     # the correction direction rotates r_z toward the measured up: roll increases
     assert dcm.euler_zyx(s1.r)[0] > 0
     assert 0 < dcm.euler_zyx(s3.r)[0] < dcm.euler_zyx(s1.r)[0]
 
 
-def test_mag_correction_sign():
+@pytest.mark.parametrize('mode', dcm.MODES)
+def test_mag_correction_sign(mode):
     # Estimate yaw 0, truth yaw 0.5: the yaw estimate must move toward 0.5.
     r_true = dcm.matrix_from_euler(0, 0, 0.5)
     st = dcm.state_from_matrix(np.eye(3))
-    p = dcm.DcmParams(kp_yaw=1.0, ki_yaw=0.0)
+    p = dcm.DcmParams(kp_yaw=1.0, ki_yaw=0.0, mode=mode)
     for _ in range(2000):
         st = dcm.update(st, (0, 0, 0), (0, 0, G), r_true.T @ MAG_W, 0.005, p)
     assert abs(dcm.euler_zyx(st.r)[2] - 0.5) < 0.02

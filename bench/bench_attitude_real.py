@@ -1,0 +1,325 @@
+#!/usr/bin/env python3
+"""Attitude estimators on real and file logs: dcm core (robust default, thesis mode) vs peers.
+
+Logs (quad_attitude.imu_log format, FLU body / ENU world):
+
+* euroc: the real EuRoC MAV V1_01 flight (``../shared/data/euroc_v101_micro``; ADIS16448
+  200 Hz, 145 s, Vicon truth, no magnetometer), IMU -> FLU with
+  ``R_FLU_IMU = [[0, 0, 1], [0, -1, 0], [1, 0, 0]]`` (imu_log.read_euroc);
+* rig / rigc / free: quad_sim's stand (gimbal, hand-moved; rigc = calibrated accelerometer)
+  and free-flight logs of bench_attitude.py (seeds 0..2, 60 s, with magnetometer);
+* any file given with ``--log PATH`` (EuRoC folder, rosbag2 with /imu/data_raw, .npz, .csv).
+
+Every filter gets the same samples and the same initial attitude (the mean of the first
+0.25 s of accelerometer and magnetometer, as dcm_node). Scores after the first 5 s: tilt RMS
+(angle between the estimated and the true world-up; yaw-free, so valid against a motion-capture
+world of arbitrary heading) and, for logs with a magnetometer, the total RMS of the ZYX Euler
+errors (sqrt(roll^2 + pitch^2 + yaw^2)), as in bench_attitude.py. Samples/s: the per-sample
+update loop only, per log, and best of 5 interleaved rounds on 20 s of the first log (the
+figure to compare: the machine is shared). "ratio" columns divide by our default on the same
+log in the same run.
+
+Peers: ahrs Mahony (default k_P 1, k_I 0.3, and k_P 0.5 / k_I 0.1, the gains tuned on the
+EuRoC log in issue 13), ahrs Madgwick (default, and beta 0.15), imufusion (default, and
+gain 3); they use their 9-axis update where a magnetometer sample exists, else 6-axis.
+
+Run:  python bench/bench_attitude_real.py [--log PATH ...] [--no-sim] [--seeds 3]
+Writes out/bench/bench_attitude_real.json.
+"""
+import argparse
+import json
+import math
+import pathlib
+import sys
+import time
+
+from ahrs.filters import Madgwick, Mahony
+import imufusion
+import numpy as np
+from quad_attitude import dcm, imu_log
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+EUROC = ROOT / '..' / 'shared' / 'data' / 'euroc_v101_micro'
+SKIP_S = 5.0
+INIT_S = 0.25
+Q_NWU_TO_ENU = np.array([0.0, 0.0, math.sin(math.pi / 4), math.cos(math.pi / 4)])
+
+
+def _qmul(a, b):
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return np.array([aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx,
+                     aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz])
+
+
+def _mag_rows(log):
+    n = len(log.t)
+    if log.mag is None:
+        return [None] * n
+    return [None if not np.all(np.isfinite(m)) else m for m in log.mag]
+
+
+def _initial(log, params=dcm.DcmParams()):
+    k = max(1, int(np.sum(log.t - log.t[0] < INIT_S)))
+    mag = None
+    if log.mag is not None and np.any(np.isfinite(log.mag[:k, 0])):
+        mag = np.nanmean(log.mag[:k], axis=0)
+    return dcm.initial_state(log.accel[:k].mean(axis=0), mag, params)
+
+
+def _dts(log):
+    return np.diff(log.t, prepend=log.t[0] - np.median(np.diff(log.t))).tolist()
+
+
+def run_dcm(log, params):
+    g, a, m = log.gyro.tolist(), log.accel.tolist(), _mag_rows(log)
+    m = [None if x is None else x.tolist() for x in m]      # plain floats: numpy scalars are slow
+    dts = _dts(log)
+    n = len(g)
+    out = [None] * n
+    update = dcm.update
+    s = _initial(log, params)
+    t0 = time.perf_counter()
+    for k in range(n):
+        s = update(s, g[k], a[k], m[k], dts[k], params)
+        out[k] = s.r
+    el = time.perf_counter() - t0
+    return np.array(out).reshape(n, 3, 3), el
+
+
+def run_mahony(log, params):
+    dt = float(np.median(np.diff(log.t)))
+    f = Mahony(frequency=1.0 / dt, **params)
+    q = dcm.quat_from_matrix(dcm.matrix(_initial(log)))
+    q = np.array([q[3], q[0], q[1], q[2]])        # ENU, field reference +y
+    g, a, m = list(log.gyro), list(log.accel), _mag_rows(log)
+    n = len(g)
+    out = np.empty((n, 4))
+    t0 = time.perf_counter()
+    for k in range(n):
+        q = f.updateIMU(q, g[k], a[k], dt=dt) if m[k] is None else \
+            f.updateMARG(q, g[k], a[k], m[k], dt=dt)
+        out[k] = q
+    el = time.perf_counter() - t0
+    return imu_log.quat_to_rot(out[:, [1, 2, 3, 0]]), el
+
+
+def run_madgwick(log, params):
+    dt = float(np.median(np.diff(log.t)))
+    f = Madgwick(frequency=1.0 / dt, **params)
+    q0 = _qmul(Q_NWU_TO_ENU * [-1, -1, -1, 1], dcm.quat_from_matrix(dcm.matrix(_initial(log))))
+    q = np.array([q0[3], q0[0], q0[1], q0[2]])    # NWU
+    g, a, m = list(log.gyro), list(log.accel), _mag_rows(log)
+    n = len(g)
+    out = np.empty((n, 4))
+    t0 = time.perf_counter()
+    for k in range(n):
+        q = f.updateIMU(q, g[k], a[k], dt=dt) if m[k] is None else \
+            f.updateMARG(q, g[k], a[k], m[k], dt=dt)
+        out[k] = q
+    el = time.perf_counter() - t0
+    enu = np.array([_qmul(Q_NWU_TO_ENU, [x[1], x[2], x[3], x[0]]) for x in out])
+    return imu_log.quat_to_rot(enu), el
+
+
+def run_imufusion(log, params):
+    dt = float(np.median(np.diff(log.t)))
+    ahrs = imufusion.Ahrs()
+    settings = imufusion.AhrsSettings()
+    settings.sample_rate = 1.0 / dt
+    settings.convention = imufusion.CONVENTION_ENU
+    for k, v in params.items():
+        setattr(settings, k, v)
+    ahrs.set_settings(settings)
+    ahrs.set_sample_period(dt)
+    g = list(np.degrees(log.gyro))
+    a = list(log.accel / 9.81)
+    m = _mag_rows(log)
+    n = len(g)
+    out = np.empty((n, 4))
+    t0 = time.perf_counter()
+    for k in range(n):
+        if m[k] is None:
+            ahrs.update_no_magnetometer(g[k], a[k])
+        else:
+            ahrs.update(g[k], a[k], m[k])
+        out[k] = ahrs.get_quaternion()
+    el = time.perf_counter() - t0
+    return imu_log.quat_to_rot(out[:, [1, 2, 3, 0]]), el
+
+
+FILTERS = [
+    ('dcm robust (default)', run_dcm, dcm.DcmParams()),
+    ('dcm thesis mode', run_dcm, dcm.DcmParams(mode='thesis')),
+    ('ahrs.Mahony default', run_mahony, {}),
+    ('ahrs.Mahony kP.5 kI.1', run_mahony, {'k_P': 0.5, 'k_I': 0.1}),
+    ('ahrs.Madgwick default', run_madgwick, {}),
+    ('ahrs.Madgwick b0.15', run_madgwick, {'gain': 0.15}),
+    ('imufusion default', run_imufusion, {}),
+    ('imufusion gain 3', run_imufusion, {'gain': 3.0}),
+]
+OURS = FILTERS[0][0]
+
+
+def score(log, rs):
+    sel = log.t >= log.t[0] + SKIP_S
+    tilt = imu_log.tilt_error_deg(rs[sel], log.q_true[sel])
+    res = {'tilt_rms_deg': float(np.sqrt(np.mean(tilt ** 2))), 'tilt_max_deg': float(tilt.max())}
+    if log.mag is not None:
+        rt = imu_log.quat_to_rot(log.q_true[sel])
+        te = np.array([dcm.euler_zyx(r) for r in rt])
+        ee = np.array([dcm.euler_zyx(r) for r in rs[sel]])
+        d = (ee - te + math.pi) % (2 * math.pi) - math.pi
+        rms = np.degrees(np.sqrt(np.mean(d ** 2, axis=0)))
+        res.update(roll_deg=float(rms[0]), pitch_deg=float(rms[1]), yaw_deg=float(rms[2]),
+                   total_deg=float(np.sqrt(np.sum(rms ** 2))))
+    return res
+
+
+def causes(log):
+    """Figures behind the errors: accel magnitude, start-up vs in-flight gyro bias, accel
+    direction against the truth's up."""
+    out = {}
+    an = np.linalg.norm(log.accel, axis=1)
+    out['accel_norm_pct_1_50_99'] = [float(x) for x in np.percentile(an, [1, 50, 99])]
+    out['accel_norm_std'] = float(an.std())
+    st = _initial(log)
+    dts = _dts(log)
+    for k in range(len(log.t)):
+        st = dcm.update(st, log.gyro[k], log.accel[k], None, dts[k],
+                        dcm.DcmParams(use_mag=False))
+        if st.still_n == -1:
+            break
+    out['startup_bias_deg_s'] = [float(x) for x in np.degrees(dcm.gyro_bias(st))]
+    out['startup_still_s'] = float(log.t[k] - log.t[0])
+    rt = imu_log.quat_to_rot(log.q_true)
+    # in-flight bias: gyro minus truth rate over 0.25 s steps
+    step = max(1, int(round(0.25 / np.median(np.diff(log.t)))))
+    idx = np.arange(0, len(log.t) - step, step)
+    sel = log.t[idx] >= log.t[0] + SKIP_S
+    w_true = []
+    for i in idx[sel]:
+        d = rt[i].T @ rt[i + step]
+        ang = math.acos(max(-1.0, min(1.0, (np.trace(d) - 1) / 2)))
+        ax = np.array([d[2, 1] - d[1, 2], d[0, 2] - d[2, 0], d[1, 0] - d[0, 1]])
+        nrm = np.linalg.norm(ax)
+        w_true.append(ax / nrm * ang / (log.t[i + step] - log.t[i]) if nrm > 1e-12 else
+                      np.zeros(3))
+    g_mean = np.array([log.gyro[i:i + step].mean(axis=0) for i in idx[sel]])
+    out['flight_bias_deg_s'] = [float(x) for x in
+                                np.degrees(np.median(g_mean - np.array(w_true), axis=0))]
+    u = log.accel / an[:, None]
+    fl = log.t >= log.t[0] + SKIP_S
+    ang = np.degrees(np.arccos(np.clip(np.sum(u * rt[:, 2, :], axis=1), -1, 1)))
+    out['accel_vs_true_up_rms_deg'] = float(np.sqrt(np.mean(ang[fl] ** 2)))
+    # low-passed over 1 s: what remains is manoeuvre acceleration + accel misalignment
+    k = max(1, int(round(1.0 / np.median(np.diff(log.t)))))
+    ul = np.array([log.accel[max(0, i - k):i + 1].mean(axis=0) for i in range(0, len(u), 10)])
+    ul /= np.linalg.norm(ul, axis=1)[:, None]
+    up = rt[::10, 2, :]
+    al = np.degrees(np.arccos(np.clip(np.sum(ul * up, axis=1), -1, 1)))
+    out['accel_1s_vs_true_up_rms_deg'] = float(np.sqrt(np.mean(al[fl[::10]] ** 2)))
+    cr = np.degrees(np.cross(ul, up))[fl[::10]].mean(axis=0)
+    out['accel_1s_offset_mean_deg'] = float(np.linalg.norm(cr))
+    return out
+
+
+def speed(log, rounds=5):
+    """Best-of-`rounds` samples/s of each filter, the filters interleaved round by round
+    (the machine is shared: the best round is the least disturbed one)."""
+    best = {}
+    for _ in range(rounds):
+        for fname, fn, params in FILTERS:
+            _, el = fn(log, params)
+            best[fname] = max(best.get(fname, 0.0), len(log.t) / el)
+    return best
+
+
+def sim_logs(seeds, duration):
+    sys.path.insert(0, str(ROOT / 'bench'))
+    import bench_attitude as ba
+    logs = {}
+    for kind in ('rig', 'rigc', 'free'):
+        lg = []
+        for s in seeds:
+            if kind == 'free':
+                d = ba.free_log(duration, seed=s)
+            else:
+                d = ba.rig_log(duration, seed=s,
+                               accel_bias=ba.CAL_ACCEL_BIAS if kind == 'rigc' else None)
+            lg.append(imu_log.ImuLog(f'{kind}{s}', d['t'], d['gyro'], d['accel'], d['mag'],
+                                     d['q_true']))
+        logs[kind] = lg
+    return logs
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    ap.add_argument('--log', action='append', default=[], help='extra log file / folder')
+    ap.add_argument('--no-sim', action='store_true', help='skip the quad_sim logs')
+    ap.add_argument('--seeds', type=int, default=3)
+    ap.add_argument('--duration', type=float, default=60.0)
+    args = ap.parse_args()
+    t_start = time.time()
+    groups = {}
+    if (EUROC / 'mav0').is_dir():
+        groups['euroc'] = [imu_log.read_euroc(EUROC, 'euroc_v101')]
+    else:
+        print(f'(no {EUROC}: EuRoC log skipped)')
+    for p in args.log:
+        lg = imu_log.read(p)
+        groups[lg.name] = [lg]
+    if not args.no_sim:
+        groups.update(sim_logs(list(range(args.seeds)), args.duration))
+    results = {}
+    for gname, logs in groups.items():
+        for fname, fn, params in FILTERS:
+            rs = []
+            for lg in logs:
+                if lg.q_true is None:
+                    continue
+                r, el = fn(lg, params)
+                res = score(lg, r)
+                res['samples_per_s'] = len(lg.t) / el
+                rs.append(res)
+            if rs:
+                results[(gname, fname)] = {k: float(np.mean([r[k] for r in rs])) for k in rs[0]}
+    hdr = (f'{"log":10} {"filter":22} {"tilt":>6} {"ratio":>6} {"total":>6} {"ratio":>6} '
+           f'{"maxtilt":>7} {"samples/s":>10} {"ours/it":>7}')
+    print('\nRMS errors [deg] after the first 5 s (sim logs: mean over seeds); ratio = '
+          'filter / our default on the same log, same run')
+    print(hdr)
+    print('-' * len(hdr))
+    for (gname, fname), r in results.items():
+        o = results[(gname, OURS)]
+        tot = r.get('total_deg')
+        tot_s = f'{tot:6.3f} {tot / o["total_deg"]:6.2f}' if tot is not None else ' ' * 13
+        print(f'{gname:10} {fname:22} {r["tilt_rms_deg"]:6.3f} '
+              f'{r["tilt_rms_deg"] / o["tilt_rms_deg"]:6.2f} {tot_s} {r["tilt_max_deg"]:7.2f} '
+              f'{r["samples_per_s"]:10.0f} {o["samples_per_s"] / r["samples_per_s"]:7.1f}')
+    lg0 = next(iter(groups.values()))[0].crop(0.0, 20.0)
+    sps = speed(lg0)
+    m = sps['ahrs.Mahony default']
+    print(f'\nsamples/s, best of 5 interleaved rounds on {lg0.name}:')
+    for fname, v in sps.items():
+        print(f'  {fname:22} {v:10.0f}  {v / m:6.1f}x ahrs.Mahony default')
+    cause = {}
+    for gname, logs in groups.items():
+        if logs[0].q_true is not None:
+            cause[gname] = causes(logs[0])
+    print('\ncauses (first log of each kind):')
+    for gname, c in cause.items():
+        print(f'  {gname}: ' + ', '.join(
+            f'{k} {np.round(v, 3).tolist() if isinstance(v, list) else round(v, 3)}'
+            for k, v in c.items()))
+    out = {'skip_s': SKIP_S, 'results': [{'log': g, 'filter': f, **r}
+                                         for (g, f), r in results.items()],
+           'causes': cause, 'samples_per_s_best_of_5': sps, 'wall_s': time.time() - t_start}
+    path = ROOT / 'out' / 'bench' / 'bench_attitude_real.json'
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(out, indent=2))
+    print(f'wrote {path} ({time.time() - t_start:.0f} s)')
+
+
+if __name__ == '__main__':
+    main()

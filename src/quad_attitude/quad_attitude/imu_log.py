@@ -1,0 +1,225 @@
+"""IMU logs for offline scoring of the attitude estimator (no ROS): one format, importers.
+
+The format (``ImuLog``; file: ``.npz`` or ``.csv``), body FLU, world ENU (REP-103):
+
+=========  ===========================================================================
+column     meaning
+=========  ===========================================================================
+t          sample time [s], increasing
+gyro       N x 3 angular rate, body [rad/s]
+accel      N x 3 specific force, body [m/s^2] (level and still: (0, 0, +9.81))
+mag        optional N x 3 magnetic field, body [any unit]; NaN rows = no sample
+q_true     optional N x 4 truth attitude of the body in the world, quaternion x, y, z, w
+=========  ===========================================================================
+
+csv: a header line ``t,gx,gy,gz,ax,ay,az[,mx,my,mz][,qx,qy,qz,qw]`` then one row per sample.
+npz: arrays named as in the table.
+
+Importers:
+
+* ``read_euroc(folder)``: EuRoC / ASL (``mav0/imu0/data.csv``, truth from
+  ``mav0/state_groundtruth_estimate0/*.txt`` TUM ``t tx ty tz qx qy qz qw`` or ASL
+  ``data.csv``). The EuRoC IMU frame has +x up (accel x ~ +9.8 at rest), +z along the camera
+  axis: ``R_FLU_IMU`` = [[0, 0, 1], [0, -1, 0], [1, 0, 0]] (F = z_imu, L = -y_imu,
+  U = x_imu; det +1), so ``v_flu = R_FLU_IMU v_imu`` and the truth base_link attitude is
+  ``R_world_base = R_vicon_imu R_FLU_IMU^T`` (the Vicon world is z-up; its heading is
+  arbitrary, so score tilt, not yaw, against it). Truth is slerped to the IMU stamps.
+* ``read_bag(path)``: rosbag2 with ``/imu/data_raw`` (sensor_msgs/Imu, REP-145 FLU) and
+  optionally ``/imu/mag`` (held to the IMU stamps) and ``/sim/ground_truth``
+  (nav_msgs/Odometry) or ``/ground_truth`` (Odometry or PoseStamped) as truth.
+* ``read(path)``: by extension / layout.
+"""
+from dataclasses import dataclass
+import pathlib
+from typing import Optional
+
+import numpy as np
+
+R_FLU_IMU = np.array([[0.0, 0.0, 1.0], [0.0, -1.0, 0.0], [1.0, 0.0, 0.0]])
+
+
+@dataclass
+class ImuLog:
+    name: str
+    t: np.ndarray
+    gyro: np.ndarray
+    accel: np.ndarray
+    mag: Optional[np.ndarray] = None
+    q_true: Optional[np.ndarray] = None
+
+    def crop(self, t0, t1):
+        """The samples with t0 <= t - t[0] < t1."""
+        s = (self.t - self.t[0] >= t0) & (self.t - self.t[0] < t1)
+        return ImuLog(f'{self.name}[{t0:g}:{t1:g}]', self.t[s], self.gyro[s], self.accel[s],
+                      None if self.mag is None else self.mag[s],
+                      None if self.q_true is None else self.q_true[s])
+
+
+def _rot_to_quat(m):
+    """(N, 3, 3) rotation matrices -> (N, 4) quaternions x, y, z, w (w >= 0)."""
+    m = np.asarray(m, dtype=float)
+    q = np.empty((len(m), 4))
+    tr = m[:, 0, 0] + m[:, 1, 1] + m[:, 2, 2]
+    q[:, 3] = np.sqrt(np.maximum(0.0, 1.0 + tr)) / 2
+    q[:, 0] = np.sqrt(np.maximum(0.0, 1.0 + m[:, 0, 0] - m[:, 1, 1] - m[:, 2, 2])) / 2
+    q[:, 1] = np.sqrt(np.maximum(0.0, 1.0 - m[:, 0, 0] + m[:, 1, 1] - m[:, 2, 2])) / 2
+    q[:, 2] = np.sqrt(np.maximum(0.0, 1.0 - m[:, 0, 0] - m[:, 1, 1] + m[:, 2, 2])) / 2
+    q[:, 0] = np.copysign(q[:, 0], m[:, 2, 1] - m[:, 1, 2])
+    q[:, 1] = np.copysign(q[:, 1], m[:, 0, 2] - m[:, 2, 0])
+    q[:, 2] = np.copysign(q[:, 2], m[:, 1, 0] - m[:, 0, 1])
+    return q / np.linalg.norm(q, axis=1)[:, None]
+
+
+def quat_to_rot(q):
+    """(N, 4) quaternions x, y, z, w -> (N, 3, 3) rotation matrices."""
+    q = np.asarray(q, dtype=float)
+    q = q / np.linalg.norm(q, axis=1)[:, None]
+    x, y, z, w = q.T
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
+        np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
+        np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1),
+    ], -2)
+
+
+def slerp(tq, q, t):
+    """Quaternions (x, y, z, w) q at times tq, interpolated (slerp) at times t (clamped)."""
+    q = np.asarray(q, dtype=float)
+    t = np.clip(t, tq[0], tq[-1])
+    i = np.clip(np.searchsorted(tq, t, side='right') - 1, 0, len(tq) - 2)
+    u = ((t - tq[i]) / np.maximum(tq[i + 1] - tq[i], 1e-12))[:, None]
+    a, b = q[i], q[i + 1].copy()
+    d = np.sum(a * b, axis=1)
+    b[d < 0] *= -1
+    d = np.abs(d)[:, None]
+    th = np.arccos(np.clip(d, -1.0, 1.0))
+    s = np.sin(th)
+    small = s[:, 0] < 1e-6
+    wa = np.where(small[:, None], 1 - u, np.sin((1 - u) * th) / np.where(small[:, None], 1, s))
+    wb = np.where(small[:, None], u, np.sin(u * th) / np.where(small[:, None], 1, s))
+    out = wa * a + wb * b
+    return out / np.linalg.norm(out, axis=1)[:, None]
+
+
+def read_euroc(folder, name=None) -> ImuLog:
+    """EuRoC / ASL folder (the one holding mav0/, or mav0/ itself) -> ImuLog in FLU."""
+    folder = pathlib.Path(folder)
+    mav = folder / 'mav0' if (folder / 'mav0').is_dir() else folder
+    raw = np.loadtxt(mav / 'imu0' / 'data.csv', delimiter=',', comments='#')
+    t = raw[:, 0] * 1e-9
+    gyro = raw[:, 1:4] @ R_FLU_IMU.T
+    accel = raw[:, 4:7] @ R_FLU_IMU.T
+    q_true = None
+    gt_dir = mav / 'state_groundtruth_estimate0'
+    tum = sorted(gt_dir.glob('*.txt')) if gt_dir.is_dir() else []
+    if tum:
+        gt = np.loadtxt(tum[0], comments='#')
+        tq, qv = gt[:, 0], gt[:, 4:8]                       # x, y, z, w
+    elif (gt_dir / 'data.csv').is_file():                   # ASL: ns, p xyz, q w x y z, ...
+        gt = np.loadtxt(gt_dir / 'data.csv', delimiter=',', comments='#')
+        tq, qv = gt[:, 0] * 1e-9, gt[:, [5, 6, 7, 4]]
+    else:
+        tq = None
+    if tq is not None:
+        r_vicon_imu = quat_to_rot(slerp(tq, qv, t))
+        q_true = _rot_to_quat(r_vicon_imu @ R_FLU_IMU.T)
+    return ImuLog(name or folder.name, t, gyro, accel, None, q_true)
+
+
+def _stamp(msg):
+    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+
+
+def read_bag(path, name=None, imu_topic='/imu/data_raw') -> ImuLog:
+    """rosbag2 with /imu/data_raw (+ /imu/mag, + /sim/ground_truth or /ground_truth)."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import get_typestore, Stores
+    path = pathlib.Path(path)
+    rows = {'imu': [], 'mag': [], 'truth': []}
+    topics = {imu_topic: 'imu', '/imu/mag': 'mag', '/sim/ground_truth': 'truth',
+              '/ground_truth': 'truth'}
+    with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        conns = [c for c in reader.connections if c.topic in topics]
+        for conn, _, raw in reader.messages(connections=conns):
+            msg = reader.deserialize(raw, conn.msgtype)
+            kind = topics[conn.topic]
+            if kind == 'imu':
+                w, a = msg.angular_velocity, msg.linear_acceleration
+                rows['imu'].append((_stamp(msg), w.x, w.y, w.z, a.x, a.y, a.z))
+            elif kind == 'mag':
+                m = msg.magnetic_field
+                rows['mag'].append((_stamp(msg), m.x, m.y, m.z))
+            else:
+                pose = msg.pose.pose if hasattr(msg.pose, 'pose') else msg.pose
+                o = pose.orientation
+                rows['truth'].append((_stamp(msg), o.x, o.y, o.z, o.w))
+    if not rows['imu']:
+        raise ValueError(f'{path}: no {imu_topic} messages')
+    imu = np.array(sorted(rows['imu']))
+    keep = np.concatenate([[True], np.diff(imu[:, 0]) > 0])
+    imu = imu[keep]
+    t = imu[:, 0]
+    mag = None
+    if rows['mag']:
+        m = np.array(sorted(rows['mag']))
+        j = np.searchsorted(m[:, 0], t, side='left') - 1     # newest stamped before
+        mag = np.where((j >= 0)[:, None], m[np.maximum(j, 0), 1:], np.nan)
+    q_true = None
+    if rows['truth']:
+        tr = np.array(sorted(rows['truth']))
+        q_true = slerp(tr[:, 0], tr[:, 1:], t)
+    return ImuLog(name or path.name, t, imu[:, 1:4], imu[:, 4:7], mag, q_true)
+
+
+def read_file(path, name=None) -> ImuLog:
+    """The project's own format, .npz or .csv (see the module docstring)."""
+    path = pathlib.Path(path)
+    if path.suffix == '.npz':
+        d = np.load(path)
+        return ImuLog(name or path.stem, d['t'], d['gyro'], d['accel'],
+                      d['mag'] if 'mag' in d else None, d['q_true'] if 'q_true' in d else None)
+    with open(path) as f:
+        head = f.readline().strip().lstrip('#').split(',')
+    data = np.loadtxt(path, delimiter=',', skiprows=1, ndmin=2)
+    col = {h.strip(): i for i, h in enumerate(head)}
+
+    def cols(names):
+        return data[:, [col[n] for n in names]] if all(n in col for n in names) else None
+    return ImuLog(name or path.stem, data[:, col['t']], cols(['gx', 'gy', 'gz']),
+                  cols(['ax', 'ay', 'az']), cols(['mx', 'my', 'mz']),
+                  cols(['qx', 'qy', 'qz', 'qw']))
+
+
+def write_file(log: ImuLog, path):
+    """Write `log` in the project's format (.npz or .csv)."""
+    path = pathlib.Path(path)
+    if path.suffix == '.npz':
+        extra = {k: v for k, v in (('mag', log.mag), ('q_true', log.q_true)) if v is not None}
+        np.savez(path, t=log.t, gyro=log.gyro, accel=log.accel, **extra)
+        return
+    head = ['t', 'gx', 'gy', 'gz', 'ax', 'ay', 'az']
+    parts = [log.t[:, None], log.gyro, log.accel]
+    if log.mag is not None:
+        head += ['mx', 'my', 'mz']
+        parts.append(log.mag)
+    if log.q_true is not None:
+        head += ['qx', 'qy', 'qz', 'qw']
+        parts.append(log.q_true)
+    np.savetxt(path, np.hstack(parts), delimiter=',', header=','.join(head), comments='')
+
+
+def read(path, name=None) -> ImuLog:
+    """Any supported log: EuRoC folder, rosbag2 folder / .mcap / .db3, .npz, .csv."""
+    path = pathlib.Path(path)
+    if path.is_dir() and ((path / 'mav0').is_dir() or (path / 'imu0').is_dir()):
+        return read_euroc(path, name)
+    if path.is_dir() or path.suffix in ('.mcap', '.db3'):
+        return read_bag(path, name)
+    return read_file(path, name)
+
+
+def tilt_error_deg(r_est, q_true):
+    """Per-sample angle between the estimated and the true world-up in body [deg]."""
+    r_true = quat_to_rot(q_true)
+    c = np.clip(np.sum(np.asarray(r_est)[:, 2, :] * r_true[:, 2, :], axis=1), -1.0, 1.0)
+    return np.degrees(np.arccos(c))
