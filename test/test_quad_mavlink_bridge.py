@@ -7,6 +7,12 @@ when the fake autopilot is killed and restarted (and when the serial device vani
 garbage, truncated frames, unknown messages and a second system id neither crash the node nor
 leak into the topics; MAVLink 2 signing drops unsigned / wrongly signed frames; the ground
 link forwards telemetry and nothing comes back.
+
+Everything is observed on messages with deadlines: the topics, /mavlink/status, what the fake
+autopilot received, and the bridge's log as rcl_interfaces/Log on /rosout (level and text,
+in publication order). An absence ("nothing more is sent") is proved by a later message
+that went the same way (a marker), or, where no marker can follow the same path, watched for
+a window tied to the period that would have sent it.
 """
 import math
 import os
@@ -21,12 +27,16 @@ import numpy as np
 from pymavlink import mavutil
 from quad_interfaces.msg import LinkStatus, MotorCommand, RcChannels, VslamStatus
 from quad_mavlink_bridge.fake_autopilot import FakeAutopilot, FakeState, mav
-from rclpy.qos import DurabilityPolicy, qos_profile_sensor_data, QoSProfile
+from rcl_interfaces.msg import Log
+from rclpy.qos import DurabilityPolicy, qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
 from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import FluidPressure, Imu, MagneticField
 from std_srvs.srv import SetBool
 
 STATUS_QOS = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# /rosout as rcl publishes it (reliable, transient local, keep last 1000)
+ROSOUT_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
 BASE_PARAMS = {
     'heartbeat_timeout': 1.5,
     'reconnect_max': 0.5,
@@ -67,6 +77,13 @@ def requested(fake):
     return {mid: iv for _, mid, iv in fake.requests}
 
 
+def logged(rosout, text, level=None, node='bridge_node'):
+    """The /rosout records of `node` containing `text` (at `level`, if given), in order."""
+    with rosout._cond:
+        return [m for m in rosout.msgs if m.name == node and text in m.msg
+                and (level is None or m.level == level)]
+
+
 def collect_all(g):
     # best effort like the publishers, with a deep queue: the fake sends late ticks in a burst
     # and this test process may be busy when they arrive
@@ -79,6 +96,7 @@ def collect_all(g):
         'att': g.collect('/mavlink/attitude', Imu, qos=deep),
         'servo': g.collect('/mavlink/servo_output', MotorCommand, qos=deep),
         'status': g.collect('/mavlink/status', LinkStatus, qos=STATUS_QOS),
+        'log': g.collect('/rosout', Log, qos=ROSOUT_QOS),
     }
 
 
@@ -108,15 +126,21 @@ def check_values(c, st):
     np.testing.assert_allclose([r.x, r.y, r.z], [0.01, 0.02, -0.03], rtol=1e-6)
 
 
-def settled(value, quiet=0.3, timeout=5.0):
-    """value() once it has not changed for `quiet` seconds (or after `timeout`)."""
-    v, since, deadline = value(), time.monotonic(), time.monotonic() + timeout
-    while time.monotonic() - since < quiet and time.monotonic() < deadline:
-        time.sleep(0.05)
-        v2 = value()
-        if v2 != v:
-            v, since = v2, time.monotonic()
-    return v
+def stamp_s(stamp):
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def stamp_span(col):
+    """Seconds between the stamps of the first and the last message collected."""
+    with col._cond:
+        if len(col.msgs) < 2:
+            return 0.0
+        return stamp_s(col.msgs[-1].header.stamp) - stamp_s(col.msgs[0].header.stamp)
+
+
+def vision_at(fake, y_ned):
+    """VISION_POSITION_ESTIMATEs that carry NED y (= ENU x) `y_ned`: a marker pose."""
+    return [m for _, m in fake.messages('VISION_POSITION_ESTIMATE') if abs(m.y - y_ned) < 1e-6]
 
 
 def check_stamps_and_rate(col, hz, fake, seconds=2.0, stream='RAW_IMU'):
@@ -127,13 +151,15 @@ def check_stamps_and_rate(col, hz, fake, seconds=2.0, stream='RAW_IMU'):
     ticks it sent, and everything is compared on stamps, not on receive times.
     """
     col.clear()
-    time.sleep(seconds)
+    # `seconds` of the autopilot's clock, however long this machine takes to deliver them
+    assert wait_until(lambda: stamp_span(col) >= seconds, seconds + 10.0), \
+        f'{len(col)} messages spanning {stamp_span(col):.2f} s'
     with col._cond:
         msgs = list(col.msgs)
         times = np.array(col.times)
     ticks = np.array(fake.sent_ticks[stream])
     assert len(msgs) >= 20, f'only {len(msgs)} messages in {seconds} s'
-    stamps = np.array([m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in msgs])
+    stamps = np.array([stamp_s(m.header.stamp) for m in msgs])
     assert np.all(np.diff(stamps) > 0), 'stamps not increasing'
     # Stamp spacing follows the autopilot clock (10 ms), not the receive jitter.
     np.testing.assert_allclose(np.median(np.diff(stamps)), 1.0 / hz, rtol=0.02)
@@ -205,7 +231,6 @@ def test_udp_streams_values_vision_ground_and_arm(tmp_path):
             st = VslamStatus()
             st.reset_count = 259  # -> reset_counter 3 (uint8)
             pub_st.publish(st)
-            time.sleep(0.2)
             # ENU yaw 0 (nose east), pitch nose-down 10 deg (FLU +y rotation), at
             # (east 1, north 2, up 3): NED (2, 1, -3), roll 0, pitch -10 deg, yaw +90 deg.
             q = Rotation.from_euler('y', 10, degrees=True).as_quat()
@@ -226,18 +251,29 @@ def test_udp_streams_values_vision_ground_and_arm(tmp_path):
             np.testing.assert_allclose([v.roll, v.pitch, v.yaw],
                                        [0, math.radians(-10), math.radians(90)], atol=1e-6)
             assert v.reset_counter == 3 and math.isnan(v.covariance[0])
-            # A pose with NaN is dropped with one warning (counted once the good ones are in).
-            n_vis = settled(lambda: len(fake.messages('VISION_POSITION_ESTIMATE')))
+            # A pose with NaN is dropped with one warning. Good marker poses (ENU x = 5, then
+            # 6) before and after the bad ones: the subscription takes them in order, so once
+            # the second marker is at the autopilot the bad poses have been handled.
+            marker = PoseStamped()
+            marker.header.stamp = g.node.get_clock().now().to_msg()
+            marker.pose.position.x = 5.0
+            marker.pose.orientation.w = 1.0
+            pub.publish(marker)
+            assert wait_until(lambda: vision_at(fake, 5.0), 5)
+            n_vis = len(fake.messages('VISION_POSITION_ESTIMATE'))
             bad = PoseStamped()
             bad.header.stamp = g.node.get_clock().now().to_msg()
             bad.pose.position.x = float('nan')
             bad.pose.orientation.w = 1.0
             for _ in range(3):
                 pub.publish(bad)
-            assert wait_until(lambda: 'non-finite' in bridge.output(), 3)
-            time.sleep(0.2)
-            assert len(fake.messages('VISION_POSITION_ESTIMATE')) == n_vis
-            assert bridge.output().count('non-finite') == 1
+            marker.header.stamp = g.node.get_clock().now().to_msg()
+            marker.pose.position.x = 6.0
+            pub.publish(marker)
+            assert wait_until(lambda: vision_at(fake, 6.0), 5)
+            assert len(fake.messages('VISION_POSITION_ESTIMATE')) == n_vis + 1  # the marker
+            assert wait_until(lambda: logged(c['log'], 'non-finite', Log.WARN), 5)
+            # (that it was logged once only is counted below, after a later log line)
             # usec is the pose's stamp in the autopilot's boot time: within 15 ms (half the
             # spacing of the poses) of the boot time of one of the stamps sent, and not after
             # the message arrived.
@@ -261,10 +297,16 @@ def test_udp_streams_values_vision_ground_and_arm(tmp_path):
                         lambda: len(fake.messages('VISION_POSITION_ESTIMATE')) > n0, 3)
                 else:
                     pub.publish(msg)  # the plain pose is ignored while pose_cov flows
-                time.sleep(0.05)
-            assert wait_until(lambda: len(fake.messages('VISION_POSITION_ESTIMATE')) >= n0 + 5)
-            time.sleep(0.3)
+                time.sleep(0.05)  # (20 Hz)
+            # A marker pose_cov (ENU x = 4) after the last plain pose: once it is at the
+            # autopilot, the plain poses before it have been handled.
+            mc.header.stamp = g.node.get_clock().now().to_msg()
+            mc.pose.pose.position.x = 4.0
+            pub_cov.publish(mc)
+            assert wait_until(lambda: vision_at(fake, 4.0), 5)
             vis = [m for _, m in fake.messages('VISION_POSITION_ESTIMATE')[n0:]]
+            assert abs(vis[-1].y - 4.0) < 1e-6, 'estimates after the marker'
+            vis = vis[:-1]
             assert len(vis) == 5, f'{len(vis)} estimates for 5 pose_cov (+4 ignored poses)'
             tri = vis[-1].covariance
             assert (tri[0], tri[6], tri[11], tri[15], tri[18], tri[20]) == pytest_approx(
@@ -278,14 +320,23 @@ def test_udp_streams_values_vision_ground_and_arm(tmp_path):
             assert resp is not None and resp.success, resp
             assert fake.armed
             assert c['status'].wait_for(1, timeout=3.0, predicate=lambda s: s.armed)
+            # /rosout comes in the order it was logged: with this later line in, every
+            # warning about the NaN poses is too, and there was one.
+            assert wait_until(lambda: logged(c['log'], 'arm requested by service'), 5)
+            assert len(logged(c['log'], 'non-finite')) == 1
 
             # Ground link: telemetry forwarded; a command from the ground is not.
             assert wait_until(lambda: ground.seen.get(('HEARTBEAT', 1), 0) >= 2, 5)
             assert ground.seen.get(('ATTITUDE', 1), 0) > 20
             n_cmd = len(fake.messages('COMMAND_LONG'))
             ground.send_command()
-            time.sleep(0.5)
-            assert len(fake.messages('COMMAND_LONG')) == n_cmd
+            # Nothing observable follows a dropped ground message (LinkStatus has no counter
+            # of them), so watch: the reader would forward it within one select pass (20 ms).
+            assert not wait_until(lambda: len(fake.messages('COMMAND_LONG')) > n_cmd, 0.5)
+            # No plain pose got through while pose_cov flowed (checked again now, seconds
+            # later, in case one was handled after the marker).
+            assert not [m for _, m in fake.messages('VISION_POSITION_ESTIMATE')[n0:]
+                        if abs(m.y - 1.0) < 1e-6]
             g.assert_running(bridge)
         finally:
             fake.stop()
@@ -326,11 +377,11 @@ def test_udp_watchdog_restart_garbage_foreign_and_unknown(tmp_path):
                                      streams={mav.MAVLINK_MSG_ID_ATTITUDE: 50.0}).start()
             intruder._send('command_long', 1, 1, mav.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1,
                            0, 0, 0, 0, 0, 0)
-            time.sleep(1.5)
-            assert c['status'].wait_for(1, timeout=3.0, predicate=lambda s: (
+            # (foreign: about a second of system 7's 50 Hz ATTITUDE stream, dropped)
+            assert c['status'].wait_for(1, timeout=10.0, predicate=lambda s: (
                 s.packets_undecodable >= s0.packets_undecodable + 20
                 and s.packets_unknown >= s0.packets_unknown + 900  # of 1000 sent
-                and s.packets_foreign > s0.packets_foreign)), (s0, last(c['status']))
+                and s.packets_foreign >= s0.packets_foreign + 50)), (s0, last(c['status']))
             g.assert_running(bridge)
             st = last(c['status'])
             assert st.system_id == 1 and st.connected
@@ -340,8 +391,8 @@ def test_udp_watchdog_restart_garbage_foreign_and_unknown(tmp_path):
                 atts = list(c['att'].msgs)
             worst = max((quat_of(m) * ref.inv()).magnitude() for m in atts)
             assert worst < 1e-5, f'foreign attitude leaked ({worst} rad)'
-            assert 'system ids other than' in bridge.output()
-            assert 'unknown message ids' in bridge.output()
+            assert wait_until(lambda: logged(c['log'], 'system ids other than', Log.WARN), 5)
+            assert wait_until(lambda: logged(c['log'], 'unknown message ids', Log.WARN), 5)
             check_values(c, fake.state)
             intruder.stop()
 
@@ -396,16 +447,16 @@ def test_tcp_setpoints_mode_origin_mocap_statustext_and_reconnect(tmp_path):
             check_values(c, fake.state)
             # STATUSTEXT -> ROS log at the matching severity.
             fake._send('statustext', mav.MAV_SEVERITY_WARNING, b'PreArm: fake check')
-            assert wait_until(lambda: 'autopilot: PreArm: fake check' in bridge.output(), 5)
-            line = [ln for ln in bridge.output().splitlines() if 'PreArm: fake' in ln][0]
-            assert '[WARN]' in line
+            assert wait_until(lambda: logged(c['log'], 'autopilot: PreArm: fake check'), 5)
+            assert logged(c['log'], 'PreArm: fake')[0].level == Log.WARN
             # EKF origin: sent until the autopilot reports it, then no more.
             assert wait_until(lambda: fake.origin is not None, 5)
             assert fake.origin == (473977420, 85455940, 488000)
-            time.sleep(1.5)
+            assert wait_until(lambda: logged(c['log'], 'EKF origin confirmed'), 5)
             n_origin = len(fake.messages('SET_GPS_GLOBAL_ORIGIN'))
-            time.sleep(1.5)
-            assert len(fake.messages('SET_GPS_GLOBAL_ORIGIN')) == n_origin
+            # (no marker can follow a message that is no longer sent: watch 1.5 periods)
+            assert not wait_until(
+                lambda: len(fake.messages('SET_GPS_GLOBAL_ORIGIN')) > n_origin, 1.5)
             # Mode only through the service.
             assert fake.custom_mode == 0
             cli = g.wait_for_service(Trigger, '/bridge_node/set_mode')
@@ -452,7 +503,9 @@ def test_tcp_setpoints_mode_origin_mocap_statustext_and_reconnect(tmp_path):
                 return [i for i, (_, m) in enumerate(fake.messages('RC_CHANNELS_OVERRIDE'))
                         if m.chan1_raw == 0]
             assert wait_until(lambda: released(), 10.0)
-            time.sleep(0.5)
+            n_ov = len(fake.messages('RC_CHANNELS_OVERRIDE'))
+            # then nothing more: watched for 10 setpoint periods (20 Hz)
+            assert not wait_until(lambda: len(fake.messages('RC_CHANNELS_OVERRIDE')) > n_ov, 0.5)
             ov = fake.messages('RC_CHANNELS_OVERRIDE')
             active = [m for _, m in ov if m.chan1_raw != 0]
             assert len(active) >= 8
@@ -476,13 +529,13 @@ def test_tcp_setpoints_mode_origin_mocap_statustext_and_reconnect(tmp_path):
             c['status'].clear()
             fake.stop()
             assert c['status'].wait_for(1, timeout=5.0, predicate=lambda s: not s.connected)
-            time.sleep(1.0)
+            assert wait_until(lambda: logged(c['log'], 'cannot open tcp:', Log.WARN), 5)
             fake = FakeAutopilot('tcpin:127.0.0.1:14626').start()
             c['imu'].clear()
             assert wait_until(lambda: set(requested(fake)) >= set(want), 10)
             assert c['imu'].wait_for(20, timeout=5.0)
             check_values(c, fake.state)
-            assert 'TCP peer closed' in bridge.output()
+            assert logged(c['log'], 'TCP peer closed', Log.WARN)  # (logged before 'cannot open')
             g.assert_running(bridge)
         finally:
             fake.stop()
@@ -535,7 +588,7 @@ def test_serial_pty_values_garbage_and_device_vanishing(tmp_path):
             os.close(master)
             os.close(slave)
             assert c['status'].wait_for(1, timeout=5.0, predicate=lambda s: not s.connected)
-            time.sleep(1.0)
+            assert wait_until(lambda: logged(c['log'], f'cannot open {link}', Log.WARN), 5)
             master, slave = _new_pty(link)
             fake = FakeAutopilot(f'fd:{master}').start()
             c['imu'].clear()
@@ -544,8 +597,8 @@ def test_serial_pty_values_garbage_and_device_vanishing(tmp_path):
             assert c['imu'].wait_for(20, timeout=5.0)
             assert c['status'].wait_for(1, predicate=lambda s: s.connected)
             check_values(c, fake.state)
-            out = bridge.output()
-            assert 'lost' in out and out.count('opened') >= 2
+            assert logged(c['log'], 'lost', Log.WARN)
+            assert wait_until(lambda: len(logged(c['log'], 'opened')) >= 2, 5)
             g.assert_running(bridge)
         finally:
             fake.stop()
@@ -621,7 +674,11 @@ def test_mavproxy_on_ground_link_sees_vehicle_and_attitude(tmp_path):
         try:
             assert wait_until(lambda: 'Detected vehicle 1:1' in
                               (state / 'stdout.txt').read_text(), 15)
-            time.sleep(2.0)
+            assert wait_until(lambda: 'Mode STABILIZE' in (state / 'stdout.txt').read_text(), 10)
+            assert wait_until(lambda: any(m.get_srcSystem() == 255
+                                          for _, m in fake.messages('HEARTBEAT')), 10)
+            # two seconds of the autopilot's 50 Hz ATTITUDE for MAVProxy to log
+            assert wait_until(lambda: len(fake.sent_ticks['ATTITUDE']) >= 100, 10)
         finally:
             fake.stop()
             try:

@@ -23,6 +23,7 @@ setup(
     entry_points={
         'console_scripts': [
             'bridge_node = quad_mavlink_bridge.bridge_node:main',
+            'fake_autopilot = quad_mavlink_bridge.fake_autopilot:main',
         ],
     },
 )

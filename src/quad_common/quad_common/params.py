@@ -39,8 +39,17 @@ def _yaml_value(v):
     if isinstance(v, (list, tuple)):
         return '[' + ', '.join(_yaml_value(x) for x in v) + ']'
     if isinstance(v, str):
-        return v if v and v.replace('_', '').isalnum() else repr(v)
+        return v if _plain_string(v) else repr(v)
     return repr(v)
+
+
+_YAML_WORDS = ('true', 'false', 'yes', 'no', 'on', 'off', 'y', 'n', 'null')
+
+
+def _plain_string(v):
+    """Whether v reads back from YAML unquoted as this string (not a number, bool or null)."""
+    return (bool(v) and (v[0].isalpha() or v[0] == '_') and v.replace('_', '').isalnum()
+            and v.lower() not in _YAML_WORDS)
 
 
 def yaml_text(node_name, table, header=''):

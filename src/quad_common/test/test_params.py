@@ -14,6 +14,15 @@ def test_yaml_holds_every_default():
     assert doc == {'/my_node': {'ros__parameters': defaults(TABLE)}}
 
 
+def test_yaml_strings_that_look_like_other_types_are_quoted():
+    table = tuple(Param(f'p{i}', v, 'a string') for i, v in enumerate(
+        ['0', '12', '1e3', '0x1F', '1_000', 'true', 'No', 'null', '', 'map', 'gyro_model']))
+    doc = yaml.safe_load(yaml_text('my_node', table))
+    assert doc == {'/my_node': {'ros__parameters': defaults(table)}}
+    assert "p0: '0'" in yaml_text('my_node', table)
+    assert 'p9: map ' in yaml_text('my_node', table)        # plain where it is safe
+
+
 def test_markdown_lists_every_parameter():
     md = markdown(TABLE)
     for p in TABLE:

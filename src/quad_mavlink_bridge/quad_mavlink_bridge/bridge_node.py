@@ -13,59 +13,37 @@ ROS -> autopilot:
   ~/arm (std_srvs/SetBool) and ~/set_mode (std_srvs/Trigger, mode from parameter 'mode').
 """
 import math
-import re
 import sys
 import threading
 import time
 
-from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped, QuaternionStamped
+from quad_common.node import (declare, reliable, run, s_to_stamp, SENSOR_DATA, stamp_to_s,
+                              WarnOnce)
 from quad_interfaces.msg import LinkStatus, MotorCommand, RcChannels, VslamStatus
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 import rclpy
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.exceptions import InvalidParameterValueException
+from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import (DurabilityPolicy, qos_profile_sensor_data, QoSProfile,
-                       ReliabilityPolicy)
 from sensor_msgs.msg import FluidPressure, Imu, MagneticField
 from std_msgs.msg import Float32
 from std_srvs.srv import SetBool, Trigger
 
 from . import conversions as cv
 from .link import LinkConfig, load_signing_key, MavLink, mavlink, STREAM_IDS
-
-VISION_MESSAGES = ('vision_position_estimate', 'att_pos_mocap')
-IMU_MESSAGES = {'raw_imu': 'RAW_IMU', 'scaled_imu': 'SCALED_IMU'}
-
-
-def _stamp(t):
-    sec = math.floor(t)
-    return Time(sec=int(sec), nanosec=min(999_999_999, int(round((t - sec) * 1e9))))
-
-
-def _to_sec(stamp):
-    return stamp.sec + stamp.nanosec * 1e-9
-
-
-def _desc(text, lo=None, hi=None, integer=False):
-    d = ParameterDescriptor(description=text)
-    if lo is not None:
-        if integer:
-            d.integer_range = [IntegerRange(from_value=lo, to_value=hi, step=1)]
-        else:
-            d.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi)]
-    return d
+from .parameters import BRIDGE_NODE, IMU_MESSAGES, problems
 
 
 class BridgeNode(Node):
 
     def __init__(self):
         super().__init__('bridge_node')
-        p = self._declare_parameters()
-        self._warned = set()
+        p = self.p = declare(self, BRIDGE_NODE)
+        for name, reason in problems(p):
+            raise InvalidParameterValueException(name, p[name], reason)
+        self._warn_once = WarnOnce(self.get_logger())
         self._status_lock = threading.Lock()
         self._ack_cond = threading.Condition()
         self._acks = {}  # command -> (result, monotonic time)
@@ -79,16 +57,15 @@ class BridgeNode(Node):
         self._att_target = None  # (QuaternionStamped, rx monotonic)
         self._thrust = None  # (float, rx monotonic)
 
-        self.pub_imu = self.create_publisher(Imu, '/imu/data_raw', qos_profile_sensor_data)
-        self.pub_mag = self.create_publisher(MagneticField, '/imu/mag', qos_profile_sensor_data)
-        self.pub_baro = self.create_publisher(FluidPressure, '/baro', qos_profile_sensor_data)
-        self.pub_rc = self.create_publisher(RcChannels, '/rc/in', 10)
-        self.pub_att = self.create_publisher(Imu, '/mavlink/attitude', qos_profile_sensor_data)
+        self.pub_imu = self.create_publisher(Imu, '/imu/data_raw', SENSOR_DATA)
+        self.pub_mag = self.create_publisher(MagneticField, '/imu/mag', SENSOR_DATA)
+        self.pub_baro = self.create_publisher(FluidPressure, '/baro', SENSOR_DATA)
+        self.pub_rc = self.create_publisher(RcChannels, '/rc/in', reliable(10))
+        self.pub_att = self.create_publisher(Imu, '/mavlink/attitude', SENSOR_DATA)
         self.pub_servo = self.create_publisher(MotorCommand, '/mavlink/servo_output',
-                                               qos_profile_sensor_data)
-        status_qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                                durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.pub_status = self.create_publisher(LinkStatus, '/mavlink/status', status_qos)
+                                               SENSOR_DATA)
+        self.pub_status = self.create_publisher(LinkStatus, '/mavlink/status',
+                                                reliable(1, latched=True))
 
         self.create_subscription(PoseStamped, '/vslam/pose', self._on_pose, 10)
         self.create_subscription(PoseWithCovarianceStamped, '/vslam/pose_cov',
@@ -133,80 +110,6 @@ class BridgeNode(Node):
             f'{p["ground_url"] or "off"}, vision out {p["vision_message"]}, signing '
             f'{"on" if self.link.cfg.signing_key else "off"}')
 
-    # -- parameters --------------------------------------------------------------------------
-    def _declare_parameters(self):
-        specs = [
-            ('connection_url', 'udpin:0.0.0.0:14550',
-             _desc('pymavlink connection: /dev/ttyUSB0 (serial/XBee), udpin:host:port, '
-                   'udpout:host:port, tcp:host:port')),
-            ('baud', 57600, _desc('serial baud rate [bit/s]', 1200, 3000000, True)),
-            ('target_system', 1, _desc('autopilot system id; 0 = first autopilot heartbeat',
-                                       0, 255, True)),
-            ('target_component', 1, _desc('autopilot component id', 0, 255, True)),
-            ('source_system', 0, _desc("our system id; 0 = the autopilot's", 0, 255, True)),
-            ('source_component', int(mavlink.MAV_COMP_ID_ONBOARD_COMPUTER),
-             _desc('our component id (191 = MAV_COMP_ID_ONBOARD_COMPUTER)', 1, 255, True)),
-            ('heartbeat_timeout', 3.0, _desc('watchdog timeout [s]', 0.5, 60.0)),
-            ('reconnect_max', 4.0, _desc('reconnect back-off cap [s]', 0.1, 60.0)),
-            ('imu_message', 'raw_imu', _desc('IMU source message: raw_imu | scaled_imu')),
-            ('rate_attitude', 100.0, _desc('ATTITUDE rate [Hz]; 0 = leave as is, <0 = stop',
-                                           -1.0, 1000.0)),
-            ('rate_imu', 200.0, _desc('RAW_IMU / SCALED_IMU rate [Hz]', -1.0, 1000.0)),
-            ('rate_scaled_pressure', 20.0, _desc('SCALED_PRESSURE rate [Hz]', -1.0, 1000.0)),
-            ('rate_rc_channels', 20.0, _desc('RC_CHANNELS rate [Hz]', -1.0, 1000.0)),
-            ('rate_servo_output_raw', 20.0, _desc('SERVO_OUTPUT_RAW rate [Hz]', -1.0, 1000.0)),
-            ('stream_retry', 1.0, _desc('re-send a stream request until it arrives [s]',
-                                        0.1, 60.0)),
-            ('signing_key_file', '', _desc('file with the 32-byte MAVLink 2 signing key '
-                                           '(raw or hex); empty = no signing')),
-            ('signing_link_id', 0, _desc('MAVLink 2 signing link id', 0, 255, True)),
-            ('ground_url', '', _desc('ground link connection (XBee / UDP to a GCS); '
-                                     'empty = none')),
-            ('ground_baud', 57600, _desc('ground link serial baud [bit/s]', 1200, 3000000,
-                                         True)),
-            ('forward_ground_to_autopilot', False,
-             _desc('forward messages from the ground link to the autopilot')),
-            ('vision_enabled', True, _desc('send /vslam/pose to the autopilot')),
-            ('vision_message', 'vision_position_estimate',
-             _desc('vision_position_estimate (roll/pitch/yaw) | att_pos_mocap (quaternion)')),
-            ('vision_max_rate', 0.0, _desc('cap on vision messages sent [Hz]; 0 = every pose',
-                                           0.0, 1000.0)),
-            ('gps_origin_enabled', False, _desc('send SET_GPS_GLOBAL_ORIGIN until confirmed')),
-            ('gps_origin_lat', 0.0, _desc('EKF origin latitude [deg]', -90.0, 90.0)),
-            ('gps_origin_lon', 0.0, _desc('EKF origin longitude [deg]', -180.0, 180.0)),
-            ('gps_origin_alt', 0.0, _desc('EKF origin altitude AMSL [m]', -1000.0, 10000.0)),
-            ('gps_origin_period', 1.0, _desc('resend period of the origin [s]', 0.1, 60.0)),
-            ('rc_override_enabled', False, _desc('send ~/rc_override as RC_CHANNELS_OVERRIDE')),
-            ('attitude_target_enabled', False,
-             _desc('send ~/attitude_target + ~/thrust_target as SET_ATTITUDE_TARGET')),
-            ('setpoint_timeout', 0.3, _desc('setpoints older than this stop at once [s]',
-                                            0.02, 5.0)),
-            ('setpoint_rate', 20.0, _desc('setpoint send rate [Hz]', 1.0, 200.0)),
-            ('mode', 'STABILIZE', _desc('flight mode that ~/set_mode requests')),
-            ('command_timeout', 1.5, _desc('wait for COMMAND_ACK [s]', 0.1, 10.0)),
-            ('servo_to_rotor', list(cv.ARDUCOPTER_PLUS_MOTOR_FOR_ROTOR),
-             _desc('servo output number driving rotors 1 front, 2 right, 3 rear, 4 left '
-                   '(ArduCopter + frame: 3, 1, 4, 2)')),
-            ('accel_variance', 0.01, _desc('accelerometer variance [(m/s^2)^2]', 0.0, 100.0)),
-            ('gyro_variance', 1e-5, _desc('gyro variance [(rad/s)^2]', 0.0, 100.0)),
-            ('mag_variance', 1e-12, _desc('magnetometer variance [T^2]', 0.0, 1.0)),
-            ('baro_variance', 4.0, _desc('barometer variance [Pa^2]', 0.0, 1e6)),
-            ('frame_id', 'base_link', _desc('frame of the body-frame topics')),
-            ('status_period', 1.0, _desc('LinkStatus period [s]', 0.05, 60.0)),
-        ]
-        p = {}
-        for name, default, desc in specs:
-            p[name] = self.declare_parameter(name, default, desc).value
-        if p['vision_message'] not in VISION_MESSAGES:
-            raise ValueError(f'vision_message must be one of {VISION_MESSAGES}')
-        if p['imu_message'] not in IMU_MESSAGES:
-            raise ValueError(f'imu_message must be one of {tuple(IMU_MESSAGES)}')
-        rotor = list(p['servo_to_rotor'])
-        if sorted(rotor) != sorted(set(rotor)) or len(rotor) != 4 or min(rotor) < 1:
-            raise ValueError('servo_to_rotor must be 4 distinct servo numbers >= 1')
-        self.p = p
-        return p
-
     def _link_config(self, p):
         rates = {
             STREAM_IDS['ATTITUDE']: p['rate_attitude'],
@@ -220,7 +123,11 @@ class BridgeNode(Node):
         rates = {k: v for k, v in rates.items() if v != 0.0}
         key = None
         if p['signing_key_file']:
-            key = load_signing_key(p['signing_key_file'])  # never logged
+            try:
+                key = load_signing_key(p['signing_key_file'])  # never logged
+            except ValueError as e:
+                raise InvalidParameterValueException('signing_key_file',
+                                                     p['signing_key_file'], str(e)) from e
         return LinkConfig(
             url=p['connection_url'], baud=p['baud'], target_system=p['target_system'],
             target_component=p['target_component'], source_system=p['source_system'],
@@ -244,13 +151,10 @@ class BridgeNode(Node):
             log.warning(text)
         elif level == 'error':
             log.error(text)
+        elif level == 'fatal':
+            log.fatal(text)
         else:
             log.info(text)
-
-    def _warn_once(self, key, text):
-        if key not in self._warned:
-            self._warned.add(key)
-            self.get_logger().warning(text + ' (reported once)')
 
     # -- autopilot -> ROS (reader thread) -------------------------------------------------------
     def _on_mavlink(self, msg, stamp):
@@ -275,44 +179,33 @@ class BridgeNode(Node):
             self._stop_setpoints('link lost')
 
     def _on_attitude(self, m, t):
-        vals = (m.roll, m.pitch, m.yaw, m.rollspeed, m.pitchspeed, m.yawspeed)
-        if not all(math.isfinite(v) for v in vals):
-            raise ValueError('non-finite ATTITUDE field')
-        q = cv.attitude_euler_to_enu_flu(m.roll, m.pitch, m.yaw)
-        rate = cv.frd_to_flu((m.rollspeed, m.pitchspeed, m.yawspeed))
-        msg = cv.fill_imu(Imu(), _stamp(t), self.p['frame_id'], None, rate, 0.0,
-                          self.p['gyro_variance'], orientation_xyzw=q)
-        self.pub_att.publish(msg)
+        q, rate = cv.attitude_to_enu_flu(m.roll, m.pitch, m.yaw,
+                                         (m.rollspeed, m.pitchspeed, m.yawspeed))
+        self.pub_att.publish(cv.fill_imu(Imu(), s_to_stamp(t), self.p['frame_id'], None, rate,
+                                         0.0, self.p['gyro_variance'], orientation_xyzw=q))
 
     def _on_imu(self, m, t):
         acc, gyro, mag = cv.imu_scaled_to_flu((m.xacc, m.yacc, m.zacc),
                                               (m.xgyro, m.ygyro, m.zgyro),
                                               (m.xmag, m.ymag, m.zmag))
-        stamp = _stamp(t)
+        stamp = s_to_stamp(t)
         self.pub_imu.publish(cv.fill_imu(Imu(), stamp, self.p['frame_id'], acc, gyro,
                                          self.p['accel_variance'], self.p['gyro_variance']))
-        mm = MagneticField()
-        mm.header.stamp = stamp
-        mm.header.frame_id = self.p['frame_id']
-        cv.fill_vector3(mm.magnetic_field, mag)
-        for i in range(3):
-            mm.magnetic_field_covariance[4 * i] = self.p['mag_variance']
-        self.pub_mag.publish(mm)
+        self.pub_mag.publish(cv.fill_magnetic_field(MagneticField(), stamp, self.p['frame_id'],
+                                                    mag, self.p['mag_variance']))
 
     def _on_pressure(self, m, t):
-        if not math.isfinite(m.press_abs) or m.press_abs <= 0.0:
-            raise ValueError(f'press_abs {m.press_abs}')
         msg = FluidPressure()
-        msg.header.stamp = _stamp(t)
+        msg.fluid_pressure = cv.pressure_to_pa(m.press_abs)
+        msg.header.stamp = s_to_stamp(t)
         msg.header.frame_id = self.p['frame_id']
-        msg.fluid_pressure = cv.hpa_to_pa(m.press_abs)
         msg.variance = self.p['baro_variance']
         self.pub_baro.publish(msg)
 
     def _on_rc(self, m, t):
         raw = [getattr(m, f'chan{i}_raw') for i in range(1, 19)]
         msg = RcChannels()
-        msg.header.stamp = _stamp(t)
+        msg.header.stamp = s_to_stamp(t)
         msg.channels_us = cv.rc_channels_list(raw, m.chancount)
         msg.rssi = int(m.rssi)
         self.pub_rc.publish(msg)
@@ -320,29 +213,14 @@ class BridgeNode(Node):
     def _on_servo(self, m, t):
         servos = [getattr(m, f'servo{i}_raw') for i in range(1, 9)]
         msg = MotorCommand()
-        msg.header.stamp = _stamp(t)
+        msg.header.stamp = s_to_stamp(t)
         msg.header.frame_id = self.p['frame_id']
         msg.pwm_us = cv.servo_to_rotors(servos, self.p['servo_to_rotor'])
         msg.armed = self.link.state().armed
         self.pub_servo.publish(msg)
 
     def _on_statustext(self, m, t):
-        text = m.text
-        if isinstance(text, (bytes, bytearray)):
-            text = text.decode('utf-8', 'replace')
-        text = f'autopilot: {text.rstrip(chr(0))}'
-        sev = m.severity
-        log = self.get_logger()
-        if sev <= mavlink.MAV_SEVERITY_CRITICAL:
-            log.fatal(text) if sev <= mavlink.MAV_SEVERITY_ALERT else log.error(text)
-        elif sev == mavlink.MAV_SEVERITY_ERROR:
-            log.error(text)
-        elif sev == mavlink.MAV_SEVERITY_WARNING:
-            log.warning(text)
-        elif sev <= mavlink.MAV_SEVERITY_INFO:
-            log.info(text)
-        else:
-            log.debug(text)
+        self._log(*cv.statustext_log(m.severity, m.text))
 
     def _on_ack(self, m, t):
         with self._ack_cond:
@@ -368,26 +246,8 @@ class BridgeNode(Node):
     # -- status ------------------------------------------------------------------------------
     def _publish_status(self):
         st = self.link.state()
-        msg = LinkStatus()
-        msg.header.stamp = self.get_clock().now().to_msg()
-        msg.connected = st.connected
-        msg.system_id = st.system_id
-        msg.component_id = st.component_id
-        msg.autopilot = st.autopilot
-        msg.vehicle_type = st.vehicle_type
-        msg.armed = st.armed
-        msg.mode = st.mode
-        since = st.seconds_since_heartbeat(time.monotonic())
-        msg.seconds_since_heartbeat = float(min(since, 1e9))
-        u32 = 0xFFFFFFFF
-        msg.packets_received = st.received & u32
-        msg.packets_lost = st.lost & u32
-        msg.packets_undecodable = st.undecodable & u32
-        msg.packets_foreign = st.foreign & u32
-        msg.packets_unknown = st.unknown & u32
-        msg.packets_rejected_signature = st.rejected_signature & u32
-        msg.reboots = st.reboots & u32
-        msg.signing_enabled = st.signing_enabled
+        msg = cv.fill_link_status(LinkStatus(), self.get_clock().now().to_msg(), st,
+                                  time.monotonic())
         with self._status_lock:
             try:
                 self.pub_status.publish(msg)
@@ -435,7 +295,7 @@ class BridgeNode(Node):
         except ValueError as e:
             self._warn_once('pose_bad', f'dropping /vslam/pose: {e}')
             return
-        t = _to_sec(stamp)
+        t = stamp_to_s(stamp)
         boot = self.link.to_boot(t)
         usec = int(max(0.0, (boot if boot is not None else t)) * 1e6)
         if self.p['vision_message'] == 'vision_position_estimate':
@@ -547,41 +407,16 @@ class BridgeNode(Node):
         return super().destroy_node()
 
 
+def _spin(node):
+    # Services wait for COMMAND_ACK while the timers and subscriptions go on.
+    rclpy.spin(node, executor=MultiThreadedExecutor(num_threads=2))
+
+
 def main(args=None):
     # The MAVLink reader thread must get the GIL soon after select() returns: a short switch
     # interval (default 5 ms) keeps the added latency of the 200 Hz streams low.
     sys.setswitchinterval(0.0005)
-    try:
-        rclpy.init(args=args)
-    except RCLError as exc:   # malformed --ros-args or parameter file
-        text = re.sub(r',? at \S+:\d+', '', ' '.join(str(exc).split()))
-        print(f'bridge_node: cannot start: {text}', file=sys.stderr)
-        return 2
-    node = None
-    code = 0
-    try:
-        try:
-            node = BridgeNode()
-        except (ParameterException, ValueError, TypeError) as exc:
-            text = ' '.join(str(exc).split())
-            if 'Reason: ' in text:
-                text = text.split('Reason: ', 1)[1].rsplit(': ', 1)[0]
-            print(f'bridge_node: bad parameter: {text}; not started', file=sys.stderr)
-            code = 2
-        else:
-            executor = MultiThreadedExecutor(num_threads=2)
-            rclpy.spin(node, executor=executor)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except RCLError:
-        if rclpy.ok():
-            raise
-        # SIGINT/SIGTERM shut the context down while spin() was building its wait set
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run('bridge_node', BridgeNode, args, spin=_spin)
 
 
 if __name__ == '__main__':

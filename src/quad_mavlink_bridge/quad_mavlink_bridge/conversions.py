@@ -1,4 +1,4 @@
-"""Frame, quaternion and unit conversions between MAVLink (ArduPilot) and the ROS contract.
+"""Frame and unit conversions between MAVLink (ArduPilot) and the ROS contract.
 
 MAVLink / ArduPilot conventions:
   * world frame NED (x north, y east, z down), body frame FRD (x forward, y right, z down);
@@ -16,12 +16,18 @@ The two frame changes are proper rotations (determinant +1):
   FLU <- FRD:  (x, y, z) -> (x, -y, -z)     180 deg about x
 so q_ENU_FLU = q_ENU_NED * q_NED_FRD * q_FRD_FLU.
 
+The quaternion and Euler mathematics is quad_common.rotations (Hamilton, w-first, the same
+Z-Y-X Euler set as ATTITUDE); this module only adds the two frame changes and turns
+quaternions into x, y, z, w where they go into a message.
+
 This is the only module of the package that knows both numpy and ROS messages: the message
 builders at the end take plain numbers and fill message objects.
 """
 import math
 
 import numpy as np
+from quad_common import contract
+from quad_common import rotations as rot
 
 STANDARD_GRAVITY = 9.80665  # [m/s^2] per g (MAVLink milli-g is based on it)
 MILLIG_TO_MPS2 = STANDARD_GRAVITY * 1e-3  # [m/s^2 per mG]
@@ -40,11 +46,21 @@ Q_FRD_FLU_WXYZ = np.array([0.0, 1.0, 0.0, 0.0])
 
 # ArduCopter '+' frame (AP_MotorsMatrix, FRAME_TYPE plus): motor 1 right (90 deg), motor 2 left
 # (-90 deg), motor 3 front (0 deg), motor 4 back (180 deg); servo output n drives motor n.
-# Contract rotor order is 1 front, 2 right, 3 rear, 4 left, so rotor i is ArduCopter motor
-# ARDUCOPTER_PLUS_MOTOR_FOR_ROTOR[i - 1].
-ARDUCOPTER_PLUS_MOTOR_FOR_ROTOR = (3, 1, 4, 2)
+# Contract rotor order (quad_common.contract ROTOR_*) is 1 front, 2 right, 3 rear, 4 left, so
+# rotor i is ArduCopter motor ARDUCOPTER_PLUS_MOTOR_FOR_ROTOR[i - 1] = 3, 1, 4, 2.
+_ARDUCOPTER_PLUS_MOTOR = {contract.ROTOR_FRONT: 3, contract.ROTOR_RIGHT: 1,
+                          contract.ROTOR_REAR: 4, contract.ROTOR_LEFT: 2}
+ARDUCOPTER_PLUS_MOTOR_FOR_ROTOR = tuple(_ARDUCOPTER_PLUS_MOTOR[i] for i in range(4))
 
 UINT16_MAX = 65535
+
+# MAV_SEVERITY (MAVLink common.xml): 0 EMERGENCY, 1 ALERT, 2 CRITICAL, 3 ERROR, 4 WARNING,
+# 5 NOTICE, 6 INFO, 7 DEBUG.
+MAV_SEVERITY_ALERT = 1
+MAV_SEVERITY_CRITICAL = 2
+MAV_SEVERITY_ERROR = 3
+MAV_SEVERITY_WARNING = 4
+MAV_SEVERITY_INFO = 6
 
 
 # -- vectors -------------------------------------------------------------------------------
@@ -66,84 +82,28 @@ def frd_to_flu(v):
 flu_to_frd = frd_to_flu
 
 
-# -- quaternions (w-first internally) ------------------------------------------------------
-def quat_multiply(a, b):
-    """Hamilton product a * b of w-first quaternions."""
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return np.array([
-        aw * bw - ax * bx - ay * by - az * bz,
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
-    ])
-
-
-def quat_normalize(q):
-    q = np.asarray(q, dtype=float)
-    n = float(np.linalg.norm(q))
-    if not np.isfinite(n) or n < 1e-9:
-        raise ValueError(f'quaternion {q} has no usable norm')
-    q = q / n
-    # Canonical sign (w >= 0) so tests and downstream comparisons are unambiguous.
-    return -q if q[0] < 0 else q
-
-
-def quat_to_matrix(q_wxyz):
-    """Rotation matrix of a unit w-first quaternion (rotates body vectors into world)."""
-    w, x, y, z = quat_normalize(q_wxyz)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
-
-
-def euler_zyx_to_quat(roll, pitch, yaw):
-    """Z-Y-X Euler angles [rad] (as MAVLink ATTITUDE gives them) -> w-first quaternion."""
-    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
-    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
-    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-    return np.array([
-        cr * cp * cy + sr * sp * sy,
-        sr * cp * cy - cr * sp * sy,
-        cr * sp * cy + sr * cp * sy,
-        cr * cp * sy - sr * sp * cy,
-    ])
-
-
-def quat_to_euler_zyx(q_wxyz):
-    """w-first quaternion -> (roll, pitch, yaw) [rad], Z-Y-X convention."""
-    w, x, y, z = quat_normalize(q_wxyz)
-    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
-    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    return roll, pitch, yaw
-
-
+# -- attitude (w-first inside, quad_common.rotations; x, y, z, w only towards messages) -----
 def quat_ned_frd_to_enu_flu(q_ned_frd_wxyz):
     """Attitude of FRD body in NED (w-first) -> attitude of FLU base_link in ENU (x, y, z, w)."""
-    q = quat_multiply(quat_multiply(Q_ENU_NED_WXYZ, q_ned_frd_wxyz), Q_FRD_FLU_WXYZ)
-    w, x, y, z = quat_normalize(q)
-    return np.array([x, y, z, w])
+    q = rot.mul(rot.mul(Q_ENU_NED_WXYZ, q_ned_frd_wxyz), Q_FRD_FLU_WXYZ)
+    return rot.to_xyzw(rot.canonical(q))
 
 
 def quat_enu_flu_to_ned_frd(q_enu_flu_xyzw):
     """Attitude of FLU base_link in ENU (x, y, z, w) -> attitude of FRD body in NED (w-first)."""
-    x, y, z, w = q_enu_flu_xyzw
     # Both frame-change quaternions are their own inverse up to sign.
-    q = quat_multiply(quat_multiply(Q_ENU_NED_WXYZ, [w, x, y, z]), Q_FRD_FLU_WXYZ)
-    return quat_normalize(q)
+    q = rot.mul(rot.mul(Q_ENU_NED_WXYZ, rot.from_xyzw(q_enu_flu_xyzw)), Q_FRD_FLU_WXYZ)
+    return rot.canonical(q)
 
 
 def attitude_euler_to_enu_flu(roll, pitch, yaw):
     """ATTITUDE roll/pitch/yaw of FRD in NED [rad] -> quaternion of base_link in map (x,y,z,w)."""
-    return quat_ned_frd_to_enu_flu(euler_zyx_to_quat(roll, pitch, yaw))
+    return quat_ned_frd_to_enu_flu(rot.from_euler_rpy(roll, pitch, yaw))
 
 
 def enu_flu_to_attitude_euler(q_enu_flu_xyzw):
     """Quaternion of base_link in map (x, y, z, w) -> NED/FRD roll, pitch, yaw [rad]."""
-    return quat_to_euler_zyx(quat_enu_flu_to_ned_frd(q_enu_flu_xyzw))
+    return tuple(float(a) for a in rot.to_euler_rpy(quat_enu_flu_to_ned_frd(q_enu_flu_xyzw)))
 
 
 # -- covariance ----------------------------------------------------------------------------
@@ -204,6 +164,38 @@ def rc_override_values(channels_us, n=18):
     return out
 
 
+def statustext_log(severity, text):
+    """STATUSTEXT -> (ROS log level 'fatal' | 'error' | 'warn' | 'info' | 'debug', log line)."""
+    if isinstance(text, (bytes, bytearray)):
+        text = text.decode('utf-8', 'replace')
+    line = f'autopilot: {text.rstrip(chr(0))}'
+    if severity <= MAV_SEVERITY_ALERT:
+        return 'fatal', line
+    if severity <= MAV_SEVERITY_ERROR:      # CRITICAL, ERROR
+        return 'error', line
+    if severity == MAV_SEVERITY_WARNING:
+        return 'warn', line
+    if severity <= MAV_SEVERITY_INFO:       # NOTICE, INFO
+        return 'info', line
+    return 'debug', line
+
+
+def attitude_to_enu_flu(roll, pitch, yaw, rates_frd):
+    """ATTITUDE (FRD in NED [rad], FRD body rates [rad/s]) -> (q x, y, z, w; FLU rate).
+
+    ValueError for a non-finite field."""
+    if not all(math.isfinite(v) for v in (roll, pitch, yaw, *rates_frd)):
+        raise ValueError('non-finite ATTITUDE field')
+    return attitude_euler_to_enu_flu(roll, pitch, yaw), frd_to_flu(rates_frd)
+
+
+def pressure_to_pa(press_abs_hpa):
+    """SCALED_PRESSURE.press_abs [hPa] -> [Pa]; ValueError unless finite and positive."""
+    if not math.isfinite(press_abs_hpa) or press_abs_hpa <= 0.0:
+        raise ValueError(f'press_abs {press_abs_hpa}')
+    return hpa_to_pa(press_abs_hpa)
+
+
 # -- message builders ----------------------------------------------------------------------
 def fill_imu(msg, stamp, frame_id, acc, gyro, acc_var, gyro_var, orientation_xyzw=None):
     """Fill a sensor_msgs/Imu; orientation unknown (covariance[0] = -1) unless given."""
@@ -233,11 +225,44 @@ def fill_vector3(vec, values):
     return vec
 
 
+def fill_magnetic_field(msg, stamp, frame_id, mag, variance):
+    """Fill a sensor_msgs/MagneticField [T], diagonal covariance `variance` [T^2]."""
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    fill_vector3(msg.magnetic_field, mag)
+    for i in range(3):
+        msg.magnetic_field_covariance[4 * i] = variance
+    return msg
+
+
+def fill_link_status(msg, stamp, st, now):
+    """Fill a quad_interfaces/LinkStatus from a link.LinkState (`now`: its monotonic clock)."""
+    msg.header.stamp = stamp
+    msg.connected = st.connected
+    msg.system_id = st.system_id
+    msg.component_id = st.component_id
+    msg.autopilot = st.autopilot
+    msg.vehicle_type = st.vehicle_type
+    msg.armed = st.armed
+    msg.mode = st.mode
+    msg.seconds_since_heartbeat = float(min(st.seconds_since_heartbeat(now), 1e9))
+    u32 = 0xFFFFFFFF  # the counters are uint32 in the message
+    msg.packets_received = st.received & u32
+    msg.packets_lost = st.lost & u32
+    msg.packets_undecodable = st.undecodable & u32
+    msg.packets_foreign = st.foreign & u32
+    msg.packets_unknown = st.unknown & u32
+    msg.packets_rejected_signature = st.rejected_signature & u32
+    msg.reboots = st.reboots & u32
+    msg.signing_enabled = st.signing_enabled
+    return msg
+
+
 def pose_to_vision(position_enu, q_enu_flu_xyzw, cov6x6_enu_flu=None):
     """Pose of base_link in map -> (NED position, NED/FRD roll-pitch-yaw, w-first q, cov21)."""
     pos_ned = enu_to_ned(position_enu)
     q_ned = quat_enu_flu_to_ned_frd(q_enu_flu_xyzw)
-    rpy = quat_to_euler_zyx(q_ned)
+    rpy = tuple(float(a) for a in rot.to_euler_rpy(q_ned))
     if cov6x6_enu_flu is None:
         cov = unknown_covariance()
     else:

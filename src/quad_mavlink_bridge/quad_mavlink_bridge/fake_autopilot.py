@@ -1,5 +1,10 @@
 """A minimal ArduCopter stand-in written with pymavlink, for tests, benchmarks and bench checks.
 
+Also the `fake_autopilot` executable, for trying bridge_node without a vehicle:
+
+    scripts/ros2run quad_mavlink_bridge fake_autopilot --url udpout:127.0.0.1:14550
+    scripts/ros2run quad_mavlink_bridge bridge_node      # connection_url udpin:0.0.0.0:14550
+
 It behaves like ArduPilot towards a companion computer: sends only HEARTBEAT (1 Hz) until a
 stream is asked for with MAV_CMD_SET_MESSAGE_INTERVAL, then streams it at that rate; acks
 commands; arms/disarms and changes mode on command; accepts SET_GPS_GLOBAL_ORIGIN and then
@@ -10,17 +15,21 @@ conversions end to end. With `encode_sequence` it encodes a per-stream counter i
 (RAW_IMU.xmag, ATTITUDE.roll) and remembers the wall-clock send time of each, so a benchmark
 can measure send -> receive latency and loss through any receiver.
 """
+import argparse
 import collections
 import dataclasses
 import os
 import select
+import signal
 import struct
+import sys
 import threading
 import time
 
 os.environ.setdefault('MAVLINK20', '1')
 
 from pymavlink import mavutil  # noqa: E402
+from quad_common import contract  # noqa: E402
 
 mavutil.set_dialect('ardupilotmega')
 mav = mavutil.mavlink
@@ -28,6 +37,15 @@ mav = mavutil.mavlink
 SEQ_MOD = 30000  # sequence counter wraps here (RAW_IMU.xmag is int16)
 ROLL_SEQ_STEP = 1e-4  # [rad] per count when the sequence is encoded in ATTITUDE.roll
 MAX_BACKLOG = 0.25  # [s] stream ticks later than this are dropped, not sent in a burst
+
+
+def _rc_us(roll, pitch, throttle, yaw, source, shutdown, *rest):
+    """RC_CHANNELS chan1.. [us] from the contract channels (quad_common.contract RC_*)."""
+    ch = [0] * contract.RC_CHANNELS
+    ch[contract.RC_ROLL], ch[contract.RC_PITCH] = roll, pitch
+    ch[contract.RC_THROTTLE], ch[contract.RC_YAW] = throttle, yaw
+    ch[contract.RC_SOURCE], ch[contract.RC_SHUTDOWN] = source, shutdown
+    return tuple(ch) + tuple(rest)
 
 
 @dataclasses.dataclass
@@ -40,7 +58,8 @@ class FakeState:
     gyro_mrad: tuple = (10, -20, 30)  # [mrad/s] FRD
     mag_mgauss: tuple = (200, -100, 400)  # [mgauss] FRD
     press_hpa: float = 1013.25  # [hPa]
-    rc_us: tuple = (1500, 1510, 1100, 1490, 1900, 1000, 1500, 1500)  # [us]
+    # [us] sticks near centre, throttle low, attitude source vision, no shutdown, 7-8 centred
+    rc_us: tuple = _rc_us(1500, 1510, 1100, 1490, 1900, 1000, 1500, 1500)
     servo_us: tuple = (1100, 1200, 1300, 1400)  # [us] servo1..4 = ArduCopter motors 1..4
 
 
@@ -279,3 +298,50 @@ class FakeAutopilot:
         else:
             return
         self.sent_ticks[name].append(now)
+
+
+def main(argv=None):
+    """fake_autopilot: run the stand-in until SIGINT/SIGTERM (or --duration)."""
+    ap = argparse.ArgumentParser(
+        prog='fake_autopilot',
+        description='A pymavlink ArduCopter stand-in: HEARTBEAT at 1 Hz, the streams a '
+                    'companion asks for with SET_MESSAGE_INTERVAL (fixed, known values), '
+                    'arming and mode changes on command.')
+    ap.add_argument('--url', default='udpout:127.0.0.1:14550',
+                    help='pymavlink connection (default: to the default udpin of bridge_node)')
+    ap.add_argument('--sysid', type=int, default=1, help='system id (default 1)')
+    ap.add_argument('--compid', type=int, default=1, help='component id (default 1)')
+    ap.add_argument('--baud', type=int, default=115200, help='serial baud rate [bit/s]')
+    ap.add_argument('--signing-key-file', help='32-byte MAVLink 2 signing key (raw or hex)')
+    ap.add_argument('--duration', type=float, default=0.0,
+                    help='stop after this many seconds (default 0: run until stopped)')
+    args = ap.parse_args(argv)
+    key = None
+    if args.signing_key_file:
+        from .link import load_signing_key
+        try:
+            key = load_signing_key(args.signing_key_file)
+        except (OSError, ValueError) as e:
+            print(f'fake_autopilot: {e}', file=sys.stderr)
+            return 2
+    try:
+        fake = FakeAutopilot(args.url, sysid=args.sysid, compid=args.compid, baud=args.baud,
+                             signing_key=key).start()
+    except Exception as e:  # noqa: BLE001 - any open failure: one line, not a traceback
+        print(f'fake_autopilot: cannot open {args.url}: {e}', file=sys.stderr)
+        return 2
+    print(f'fake_autopilot: system {args.sysid} on {args.url}', flush=True)
+    stop = threading.Event()
+    previous = {sig: signal.signal(sig, lambda *_: stop.set())
+                for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        stop.wait(args.duration if args.duration > 0 else None)
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        fake.stop()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

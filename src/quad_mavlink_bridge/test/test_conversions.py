@@ -1,8 +1,11 @@
 """Conversion tests with hand-checked values (NED/FRD <-> ENU/FLU, quaternions, units)."""
 import math
+import types
 
 import numpy as np
 import pytest
+from quad_common import contract
+from quad_common import rotations as rot
 
 from quad_mavlink_bridge import conversions as cv
 
@@ -22,8 +25,8 @@ def test_frame_change_matrices_are_rotations():
     for r in (cv.R_ENU_NED, cv.R_FLU_FRD):
         assert np.linalg.det(r) == pytest.approx(1.0)
         np.testing.assert_allclose(r @ r.T, np.eye(3), atol=1e-15)
-    np.testing.assert_allclose(cv.quat_to_matrix(cv.Q_ENU_NED_WXYZ), cv.R_ENU_NED, atol=1e-12)
-    np.testing.assert_allclose(cv.quat_to_matrix(cv.Q_FRD_FLU_WXYZ), cv.R_FLU_FRD, atol=1e-12)
+    np.testing.assert_allclose(rot.to_rotation(cv.Q_ENU_NED_WXYZ), cv.R_ENU_NED, atol=1e-12)
+    np.testing.assert_allclose(rot.to_rotation(cv.Q_FRD_FLU_WXYZ), cv.R_FLU_FRD, atol=1e-12)
 
 
 def test_level_north_is_yaw_90_in_enu():
@@ -57,13 +60,12 @@ def test_quaternion_rotates_vectors_consistently():
     rng = np.random.default_rng(3)
     for _ in range(50):
         roll, pitch, yaw = rng.uniform(-1.4, 1.4, 3)
-        q_ned = cv.euler_zyx_to_quat(roll, pitch, yaw)
+        q_ned = rot.from_euler_rpy(roll, pitch, yaw)
         q_enu = cv.quat_ned_frd_to_enu_flu(q_ned)
         v_frd = rng.normal(size=3)
         # World vector computed both ways must agree.
-        w_ned = cv.quat_to_matrix(q_ned) @ v_frd
-        x, y, z, w = q_enu
-        w_enu = cv.quat_to_matrix([w, x, y, z]) @ cv.frd_to_flu(v_frd)
+        w_ned = rot.to_rotation(q_ned) @ v_frd
+        w_enu = rot.to_rotation(rot.from_xyzw(q_enu)) @ cv.frd_to_flu(v_frd)
         np.testing.assert_allclose(w_enu, cv.ned_to_enu(w_ned), atol=1e-12)
         # Round trip back to Euler.
         r2 = cv.enu_flu_to_attitude_euler(q_enu)
@@ -71,13 +73,14 @@ def test_quaternion_rotates_vectors_consistently():
 
 
 def test_euler_matches_zyx_matrix():
+    # ATTITUDE's Euler set is the one of quad_common.rotations: R = Rz(yaw) Ry(pitch) Rx(roll).
     roll, pitch, yaw = 0.3, -0.4, 2.0
     cr, sr, cp, sp, cy, sy = (math.cos(roll), math.sin(roll), math.cos(pitch),
                               math.sin(pitch), math.cos(yaw), math.sin(yaw))
     rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
     ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
     rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
-    np.testing.assert_allclose(cv.quat_to_matrix(cv.euler_zyx_to_quat(roll, pitch, yaw)),
+    np.testing.assert_allclose(rot.to_rotation(rot.from_euler_rpy(roll, pitch, yaw)),
                                rz @ ry @ rx, atol=1e-12)
 
 
@@ -102,11 +105,15 @@ def test_servo_to_rotor_arducopter_plus():
     # ArduCopter '+': motor 1 right, 2 left, 3 front, 4 back.
     # Contract: rotor 1 front, 2 right, 3 rear, 4 left.
     assert cv.servo_to_rotors([1100, 1200, 1300, 1400, 0, 0, 0, 0]) == [1300, 1100, 1400, 1200]
+    rotors = cv.servo_to_rotors([1100, 1200, 1300, 1400])
+    assert rotors[contract.ROTOR_FRONT] == 1300 and rotors[contract.ROTOR_LEFT] == 1200
 
 
 def test_rc_lists():
     raw = [1500, 1600, 1100, 1400, 65535, 1000] + [65535] * 12
     assert cv.rc_channels_list(raw, 6) == [1500, 1600, 1100, 1400, 0, 1000]
+    # channel n of RC_CHANNELS is contract index n - 1 (throttle = channel 3)
+    assert cv.rc_channels_list(raw, 6)[contract.RC_THROTTLE] == 1100
     vals = cv.rc_override_values([1500, 0, 1200])
     assert vals[:3] == [1500, 65535, 1200]
     assert vals[3:] == [65535] * 15 and len(vals) == 18
@@ -135,3 +142,38 @@ def test_pose_covariance_transform():
     assert len(tri) == 21
     assert tri[0] == 2 and tri[1] == pytest.approx(0.5) and tri[6] == 1  # (0,0) (0,1) (1,1)
     assert tri[20] == pytest.approx(0.3)
+
+
+def test_attitude_and_pressure_checks():
+    q, rate = cv.attitude_to_enu_flu(0.0, 0.0, math.pi / 2, (0.01, -0.02, 0.03))
+    np.testing.assert_allclose(q, [0, 0, 0, 1], atol=1e-12)  # nose east, level
+    np.testing.assert_allclose(rate, [0.01, 0.02, -0.03])  # FRD -> FLU
+    with pytest.raises(ValueError):
+        cv.attitude_to_enu_flu(float('nan'), 0.0, 0.0, (0.0, 0.0, 0.0))
+    with pytest.raises(ValueError):
+        cv.attitude_to_enu_flu(0.0, 0.0, 0.0, (0.0, float('inf'), 0.0))
+    assert cv.pressure_to_pa(1013.25) == pytest.approx(101325.0)
+    for bad in (0.0, -1.0, float('nan')):
+        with pytest.raises(ValueError):
+            cv.pressure_to_pa(bad)
+
+
+def test_statustext_severity_to_log_level():
+    levels = [cv.statustext_log(sev, b'x')[0] for sev in range(8)]
+    # EMERGENCY, ALERT, CRITICAL, ERROR, WARNING, NOTICE, INFO, DEBUG
+    assert levels == ['fatal', 'fatal', 'error', 'error', 'warn', 'info', 'info', 'debug']
+    assert cv.statustext_log(4, b'PreArm: check\x00\x00') == ('warn', 'autopilot: PreArm: check')
+    assert cv.statustext_log(6, 'text')[1] == 'autopilot: text'
+
+
+def test_link_status_counters_wrap_to_uint32():
+    st = types.SimpleNamespace(
+        connected=True, system_id=1, component_id=1, autopilot=3, vehicle_type=2, armed=False,
+        mode='STABILIZE', received=2**32 + 5, lost=1, undecodable=2, foreign=3, unknown=4,
+        rejected_signature=5, reboots=6, signing_enabled=True,
+        seconds_since_heartbeat=lambda now: now - 10.0)
+    msg = cv.fill_link_status(types.SimpleNamespace(header=types.SimpleNamespace()), 'stamp',
+                              st, 12.5)
+    assert msg.header.stamp == 'stamp' and msg.connected and msg.mode == 'STABILIZE'
+    assert msg.packets_received == 5 and msg.reboots == 6
+    assert msg.seconds_since_heartbeat == 2.5

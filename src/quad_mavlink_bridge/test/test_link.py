@@ -1,6 +1,7 @@
 """MavLink message accounting without sockets: frames are built and parsed with pymavlink."""
 import pytest
 
+from quad_mavlink_bridge import fake_autopilot
 from quad_mavlink_bridge.fake_autopilot import FakeAutopilot
 from quad_mavlink_bridge.link import LinkConfig, load_signing_key, MavLink, mavlink
 
@@ -108,3 +109,12 @@ def test_signing_key_file(tmp_path):
     assert load_signing_key(tmp_path / 'hex.key') == raw
     with pytest.raises(ValueError):
         load_signing_key(tmp_path / 'bad.key')
+
+
+def test_fake_autopilot_executable(tmp_path, capsys):
+    # (udpin on a free port: nothing to talk to, it just runs and stops)
+    assert fake_autopilot.main(['--url', 'udpin:127.0.0.1:0', '--duration', '0.3']) == 0
+    assert 'system 1 on udpin:127.0.0.1:0' in capsys.readouterr().out
+    (tmp_path / 'bad.key').write_text('not a key')
+    assert fake_autopilot.main(['--signing-key-file', str(tmp_path / 'bad.key')]) == 2
+    assert 'must hold 32 raw bytes' in capsys.readouterr().err
