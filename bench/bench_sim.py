@@ -21,12 +21,12 @@ import time
 
 import cv2
 import numpy as np
+from quad_common.rotations import angle_between, from_xyzw, to_euler_rpy
 from quad_sim.camera import Camera, CameraParams, Room
 from quad_sim.dynamics import Quadrotor
 from quad_sim.motors import command_to_rpm, rpm_to_pwm
 from quad_sim.params import hover_rpm, MotorParams, RPM_TO_RAD_S, VehicleParams
 from quad_sim.pilot import HandScript
-from quad_sim.rotations import quat_angle_between, quat_to_euler
 from quad_sim.simulator import SimConfig, Simulator
 from rotorpy.sensors.imu import Imu as RpImu
 from rotorpy.vehicles.multirotor import Multirotor
@@ -68,7 +68,7 @@ class Pd:
         ref = np.array([math.radians(15) * math.sin(2 * math.pi * 0.4 * t),
                         math.radians(10) * math.sin(2 * math.pi * 0.25 * t + 1.0),
                         math.radians(30) * (1.0 if 3.0 <= t < 7.0 else 0.0)])
-        att = np.array(quat_to_euler(q))
+        att = np.array(to_euler_rpy(q))           # q: w, x, y, z
         err = ref - att
         err[2] = (err[2] + math.pi) % (2 * math.pi) - math.pi
         tau = self.inertia * (60.0 * err - 12.0 * np.asarray(w))
@@ -95,19 +95,19 @@ def accuracy(seconds=10.0, dt=1e-3, ctrl_every=5):
         if k % ctrl_every == 0:
             # same controller, each on its own state (closed loop in both simulators)
             pwm_o = ctrl(t, ours.q, ours.w)
-            pwm_r = ctrl(t, state['q'], state['w'])
+            pwm_r = ctrl(t, from_xyzw(state['q']), state['w'])     # rotorpy: x, y, z, w
             rpm_o = command_to_rpm(pwm_o, True, MOT)
             cmd = {'cmd_motor_speeds': np.array(command_to_rpm(pwm_r, True, MOT))
                    * RPM_TO_RAD_S}
         ours.step(rpm_o, dt)
         state = rp.step(state, cmd, dt)
-        e = math.degrees(quat_angle_between(ours.q, state['q']))
+        e = math.degrees(angle_between(ours.q, from_xyzw(state['q'])))
         err_max = max(err_max, e)
         err_rms += e * e
-        peak_att = max(peak_att, max(abs(a) for a in quat_to_euler(ours.q)[:2]))
+        peak_att = max(peak_att, max(abs(a) for a in to_euler_rpy(ours.q)[:2]))
     return {'max_err_deg': err_max, 'rms_err_deg': math.sqrt(err_rms / n),
             'peak_roll_pitch_deg': math.degrees(peak_att),
-            'final_yaw_deg': math.degrees(quat_to_euler(ours.q)[2])}
+            'final_yaw_deg': math.degrees(to_euler_rpy(ours.q)[2])}
 
 
 def best_of(fn, *args, repeats=3):
@@ -129,7 +129,7 @@ def j_effect(seconds=10.0, dt=1e-3, ctrl_every=5):
             rpms = [command_to_rpm(ctrl(k * dt, q.q, q.w), True, MOT) for q in quads]
         for q, r in zip(quads, rpms):
             q.step(r, dt)
-        worst = max(worst, math.degrees(quat_angle_between(quads[0].q, quads[1].q)))
+        worst = max(worst, math.degrees(angle_between(quads[0].q, quads[1].q)))
     return worst
 
 

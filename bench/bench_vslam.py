@@ -46,7 +46,7 @@ def render_sequence(n=300, rate=60.0):
         model = CameraModel.from_camera_info(640, 480, info['k'], info['d'])
 
         def render(q):
-            return cam.render([cam.camera_pose((0, 0, 1.2), (q[1], q[2], q[3], q[0]))])
+            return cam.render([cam.camera_pose((0, 0, 1.2), q)])      # w-first
         source = 'quad_sim.camera'
     except ImportError:
         from scene import BoxScene, camera_pose
@@ -158,7 +158,7 @@ def peer_filterpy(repeats=200):
         t0 = time.perf_counter()
         for _ in range(repeats):
             v.x, v.P = x.copy(), P.copy()
-            v._update(sel, z, h, Hc, Hf)
+            v.ekf_update(sel, z, h, Hc, Hf)
         t_ours = (time.perf_counter() - t0) / repeats * 1e3
         kf = KalmanFilter(dim_x=n, dim_z=2 * m)
         kf.R = 0.25 * np.eye(2 * m)

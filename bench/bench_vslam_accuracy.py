@@ -70,7 +70,7 @@ def run(scn, duration, rate, cfg_kw, seed=1, verbose=True):
         poses = []
         for s in np.linspace(-0.5, 0.5, 5) * params.exposure_s:
             qb = body_quat(scn, t + s)
-            poses.append(cam.camera_pose(p_body, (qb[1], qb[2], qb[3], qb[0])))
+            poses.append(cam.camera_pose(p_body, qb))
         t0 = time.perf_counter()
         img = cam.render(poses)
         t_render += time.perf_counter() - t0

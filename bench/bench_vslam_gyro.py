@@ -29,15 +29,17 @@ sys.path.insert(0, os.path.join(ROOT, 'src', 'quad_sim'))
 sys.path.insert(0, os.path.join(ROOT, 'src', 'quad_attitude'))
 
 from quad_attitude import dcm  # noqa: E402
+from quad_common.rotations import from_xyzw, to_xyzw  # noqa: E402
 from quad_sim.evaluation import metrics  # noqa: E402
 from quad_vslam import gyro_slam  # noqa: E402
-from quad_vslam import ransac  # noqa: E402
 from quad_vslam import slam  # noqa: E402
+
+from outliers import OutlierInjector  # noqa: E402, I100  (src/quad_vslam/test)
 import sim_sequence as ss  # noqa: E402
 
 
-def _errors(t, q_xyzw, seq, t_min):
-    est = metrics.Series(t, q_xyzw)
+def _errors(t, q_wxyz, seq, t_min):
+    est = metrics.Series(t, q_wxyz)
     ref = metrics.Series(seq.imu_t, seq.truth_q)
     _, e = metrics.attitude_errors(est, ref, t_min=t_min)
     st = metrics.axis_stats(e)
@@ -55,25 +57,27 @@ def _events(seq, delay):
 
 
 def run_thesis(seq, delay=0.0, outliers=0.0, t_min=1.0, cfg_kw=None, robust=None, min_px=3.0):
-    """The thesis filter; robust = GyroConfig kwargs → with RANSAC / coarse-to-fine."""
+    """The thesis filter; robust = GyroConfig kwargs → with RANSAC / coarse-to-fine (both on
+    unless robust says otherwise)."""
     cfg = slam.VslamConfig(**(cfg_kw or {}))
     if robust is None:
         v = slam.Vslam(ss.camera_model(seq), cfg)
     else:
-        v = gyro_slam.RobustVslam(ss.camera_model(seq), cfg, gyro_slam.GyroConfig(**robust))
-    inj = ransac.OutlierInjector(v, outliers, seed=7, min_px=min_px) if outliers > 0 else None
+        v = gyro_slam.RobustVslam(ss.camera_model(seq), cfg, gyro_slam.GyroConfig(
+            **{'ransac': True, 'coarse_to_fine': True, **robust}))
+    inj = OutlierInjector(v, outliers, seed=7, min_px=min_px) if outliers > 0 else None
     last_q = None
     pub_t, pub_q, st_t, st_q, cost, lost = [], [], [], [], [], 0
     for kind, k in _events(seq, delay):
         if kind == 'frame':
             t = seq.frame_t[k]
             if last_q is None:
-                v.align(ss.wxyz(seq.truth_at(t)))
+                v.align(seq.truth_at(t))
             t0 = time.perf_counter()
             res = v.feed_frame(t, seq.frames[k])
             cost.append((time.perf_counter() - t0) * 1e3)
             lost += res.state == slam.LOST
-            last_q = ss.xyzw(res.q_map_body)
+            last_q = res.q_map_body
             st_t.append(t)
             st_q.append(last_q)
         elif last_q is not None:
@@ -84,7 +88,7 @@ def run_thesis(seq, delay=0.0, outliers=0.0, t_min=1.0, cfg_kw=None, robust=None
            'frame_ms_median': float(np.median(cost)),
            'frame_ms_p90': float(np.percentile(cost, 90)),
            'output_hz': len(st_t) / (seq.imu_t[-1] - seq.imu_t[0]), 'lost_frames': int(lost),
-           'ransac_rejected': getattr(v, 'ransac_rejected', 0)}
+           'ransac_rejected': getattr(v.policy, 'ransac_rejected', 0)}
     if inj:
         out['injected'] = inj.injected
         out['injected_past_gate'] = inj.passed
@@ -92,9 +96,11 @@ def run_thesis(seq, delay=0.0, outliers=0.0, t_min=1.0, cfg_kw=None, robust=None
 
 
 def run_gyro(seq, delay=0.0, outliers=0.0, t_min=1.0, cfg_kw=None, min_px=3.0, **gkw):
+    """The gyro-aided filter; RANSAC and coarse-to-fine search on unless gkw says otherwise."""
     v = gyro_slam.GyroVslam(ss.camera_model(seq), slam.VslamConfig(**(cfg_kw or {})),
-                            gyro_slam.GyroConfig(**gkw))
-    inj = ransac.OutlierInjector(v, outliers, seed=7, min_px=min_px) if outliers > 0 else None
+                            gyro_slam.GyroConfig(**{'ransac': True, 'coarse_to_fine': True,
+                                                    **gkw}))
+    inj = OutlierInjector(v, outliers, seed=7, min_px=min_px) if outliers > 0 else None
     pub_t, pub_q, st_t, st_q, cost, imu_cost, lost = [], [], [], [], [], [], 0
     started = False
     for kind, k in _events(seq, delay):
@@ -103,11 +109,11 @@ def run_gyro(seq, delay=0.0, outliers=0.0, t_min=1.0, cfg_kw=None, min_px=3.0, *
             fp = v.add_imu(seq.imu_t[k], seq.gyro[k])
             imu_cost.append((time.perf_counter() - t0) * 1e3)
             if not started:
-                v.align(ss.wxyz(seq.truth_q[k]))
+                v.align(seq.truth_q[k])
                 fp = v.fast_pose()
                 started = True
             pub_t.append(fp.t)
-            pub_q.append(ss.xyzw(fp.q_map_body))
+            pub_q.append(fp.q_map_body)
         elif started:
             t = seq.frame_t[k]
             t0 = time.perf_counter()
@@ -115,15 +121,16 @@ def run_gyro(seq, delay=0.0, outliers=0.0, t_min=1.0, cfg_kw=None, min_px=3.0, *
             cost.append((time.perf_counter() - t0) * 1e3)
             lost += res.state == slam.LOST
             st_t.append(v.t_filter)
-            st_q.append(ss.xyzw(v.attitude()))
+            st_q.append(v.attitude())
     out = {'at_stamp': _errors(st_t, st_q, seq, t_min),
            'published': _errors(pub_t, pub_q, seq, t_min),
            'frame_ms_median': float(np.median(cost)),
            'frame_ms_p90': float(np.percentile(cost, 90)),
            'imu_ms_median': float(np.median(imu_cost)),
            'output_hz': len(pub_t) / (pub_t[-1] - pub_t[0]), 'lost_frames': int(lost),
-           'ransac_rejected': v.ransac_rejected, 'ransac_rescued': v.ransac_rescued,
-           'coarse_searches': v.coarse_searches,
+           'ransac_rejected': v.policy.ransac_rejected,
+           'ransac_rescued': v.policy.ransac_rescued,
+           'coarse_searches': v.policy.coarse_searches,
            'bias_est_body': v.gyro_bias_body().tolist()}
     if inj:
         out['injected'] = inj.injected
@@ -133,11 +140,12 @@ def run_gyro(seq, delay=0.0, outliers=0.0, t_min=1.0, cfg_kw=None, min_px=3.0, *
 
 def run_dcm(seq, t_min=1.0):
     params = dcm.DcmParams(use_mag=False)
-    r0 = dcm.matrix_from_quat(seq.truth_q[0])
+    # quad_attitude.dcm's helpers take x, y, z, w
+    r0 = dcm.matrix_from_quat(to_xyzw(seq.truth_q[0]))
     state = dcm.state_from_matrix(r0)
     dt = np.diff(seq.imu_t, prepend=seq.imu_t[0] - (seq.imu_t[1] - seq.imu_t[0]))
     rs, _, _ = dcm.run(seq.gyro, seq.accel, None, dt, params, state)
-    q = np.array([dcm.quat_from_matrix(r) for r in rs])
+    q = np.array([from_xyzw(dcm.quat_from_matrix(r)) for r in rs])
     return {'published': _errors(seq.imu_t, q, seq, t_min), 'output_hz': 1.0 / float(
         np.median(np.diff(seq.imu_t)))}
 

@@ -6,7 +6,7 @@ import sys
 import time
 
 from geometry_msgs.msg import PoseStamped
-from harness import RosGraph, wait_exit
+from harness import RosGraph, wait_exit, wait_until
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 import numpy as np
@@ -17,9 +17,29 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import get_types_from_msg, get_typestore, Stores
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Image, Imu
+import yaml
 
 FIXTURE = str(pathlib.Path(__file__).parent / 'fixtures' / 'pub_fixture.py')
 TOPICS = ['/imu/data_raw', '/camera/image_raw', '/motors/command']
+
+
+def stored_counts(bag):
+    """{topic: messages} bag_record has flushed to disk so far (it flushes every 0.5 s)."""
+    from quad_sim.bag.common import _salvage_mcap, _salvage_sqlite, SIDECAR
+    bag = pathlib.Path(bag)
+    try:
+        side = yaml.safe_load((bag / SIDECAR).read_text())
+        topic = {int(c['id']): c['topic'] for c in side['connections']}
+        if side['storage'] == 'mcap':
+            msgs = _salvage_mcap(bag / f'{bag.name}.mcap')
+        else:
+            msgs = _salvage_sqlite(bag / f'{bag.name}.db3')
+    except Exception:       # not written yet, or caught mid-write: ask again
+        return {}
+    counts = {}
+    for cid, _, _ in msgs:
+        counts[topic.get(cid)] = counts.get(topic.get(cid), 0) + 1
+    return counts
 
 
 def record(g, bag, duration, storage='mcap', extra=()):
@@ -28,9 +48,13 @@ def record(g, bag, duration, storage='mcap', extra=()):
     log = g.tmp / 'published.json'
     pub = g.start_cmd([sys.executable, FIXTURE, str(log), str(duration)], 'pub_fixture')
     assert wait_exit(pub, duration + 40) == 0, pub.tail()
-    time.sleep(0.5)
+    published = json.loads(log.read_text())
+    # stop the recorder once everything published is in the bag on disk (or after 10 s: the
+    # test's own count checks then say what is missing)
+    wait_until(lambda: all(stored_counts(bag).get(t, 0) >= len(published[t]['seq'])
+                           for t in TOPICS), timeout=10.0, period=0.25)
     assert g.stop(rec) == 0
-    return rec, json.loads(log.read_text())
+    return rec, published
 
 
 def image_seq(data):
@@ -161,9 +185,9 @@ def test_kill_9_then_repair(tmp_path):
         started = g.collect('/motors/command', MotorCommand, QoSProfile(depth=2000))
         log_file = tmp_path / 'published.json'
         pub = g.start_cmd([sys.executable, FIXTURE, str(log_file), '6.0'], 'pub_fixture')
-        # Kill the recorder 3.5 s into publishing.
+        # Kill the recorder 3.5 s into publishing (700 commands at 200 Hz).
         assert started.wait_for(1, timeout=40.0), pub.tail()
-        time.sleep(3.5)
+        assert started.wait_for(700, timeout=40.0), (len(started), pub.tail())
         g.kill(rec)             # returns once the process is gone
         killed_wall = time.time()
         assert wait_exit(pub, 30) == 0
@@ -236,10 +260,11 @@ def test_lockstep_waits_for_every_answer_and_resends_the_first(tmp_path):
         _, log = record(g, bag, 1.5)
         frames = log['/camera/image_raw']['seq']
         answer = g.publisher('/test/answer', PoseStamped, QoSProfile(depth=100))
-        answered, seen = [], []
+        answered, seen, seen_at = [], [], []
 
         def on_frame(msg):
             seen.append(msg.header.stamp.sec)
+            seen_at.append(time.monotonic())
             if len(seen) == 1:
                 return                  # the first frame "lost"
             reply = PoseStamped()
@@ -251,10 +276,12 @@ def test_lockstep_waits_for_every_answer_and_resends_the_first(tmp_path):
         play = g.start('quad_sim', 'bag_play', bag, '--lockstep',
                        '/camera/image_raw:/test/answer', '--lockstep-timeout', '5')
         assert wait_exit(play, 60) == 0, play.tail()
-        out = play.output()
-        assert '0 lockstep timeouts' in out, out
-        assert 'first trigger sent' in out, out
+        # no lockstep timeout: a timed-out frame would have stalled the replay for the
+        # 5 s --lockstep-timeout before the next frame came
+        gaps = np.diff(seen_at)
+        assert gaps.max() < 5.0, (gaps.max(), play.tail())
         # every frame answered, in order (frame 0 may be answered twice: an answer that
         # reached bag_play after its next re-send)
         assert list(dict.fromkeys(answered)) == frames
+        # the first frame, unanswered, was sent again
         assert seen[0] == seen[1] == frames[0]

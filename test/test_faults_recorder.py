@@ -11,7 +11,7 @@ import pathlib
 import sys
 import time
 
-from harness import RosGraph
+from harness import RosGraph, wait_until
 from nav_msgs.msg import Odometry
 import numpy as np
 from quad_interfaces.msg import MotorCommand
@@ -65,9 +65,12 @@ def test_recorder_sigkill_mid_flight(tmp_path):
         rec2 = g.start('quad_sim', 'bag_record', '-o', tmp_path / 'second', *TOPICS[:2],
                        name='bag_record_2')
         others = [p for p in g.procs if p is not rec]
-        deadline = time.monotonic() + 30.0
-        while 'recording' not in rec2.output() and time.monotonic() < deadline:
-            time.sleep(0.1)
+
+        def recorder_2_subscribed():
+            return all(any(i.node_name == 'bag_record_2'
+                           for i in g.node.get_subscriptions_info_by_topic(t))
+                       for t in TOPICS[:2])
+        assert wait_until(recorder_2_subscribed, timeout=30.0), rec2.tail()
         n = len(gt)
         assert gt.wait_for(n + 400, timeout=30.0)
         g.assert_running(*others)

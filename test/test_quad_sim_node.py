@@ -1,17 +1,45 @@
-"""sim_node end to end: lockstep determinism with a scripted controller, contract topics."""
+"""sim_node end to end: lockstep determinism with a scripted controller, contract topics.
+
+What the sim did (lockstep timeouts, rejected commands by kind) is read from its /diagnostics
+counters, not from its log.
+"""
 import math
 
+from diagnostic_msgs.msg import DiagnosticArray
 from harness import RosGraph
 from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
 from quad_interfaces.msg import MotorCommand, RcChannels
-from rclpy.qos import qos_profile_sensor_data, QoSProfile
+from rclpy.qos import DurabilityPolicy, qos_profile_sensor_data, QoSProfile
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, FluidPressure, Image, Imu, MagneticField
 
 DURATION = 1.5        # simulated seconds per run
 BAD_AT_NS = 1000 * 10 ** 9 + 500 * 10 ** 6     # this IMU sample gets an out-of-range answer
+
+
+LATCHED = QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def sim_stats(msg):
+    """{counter: int, 'finished': bool} of sim_node's status in a DiagnosticArray, or None."""
+    for st in msg.status:
+        if st.name.startswith('sim_node'):
+            out = {kv.key: int(kv.value) for kv in st.values if kv.key != 'finished'}
+            out['finished'] = any(kv.key == 'finished' and kv.value == 'true'
+                                  for kv in st.values)
+            return out
+    return None
+
+
+def final_stats(diag, timeout=10.0):
+    """The counters sim_node published when its duration was reached."""
+    def done(m):
+        st = sim_stats(m)
+        return st is not None and st['finished']
+    assert diag.wait_for(1, timeout=timeout, predicate=done), [sim_stats(m) for m in diag.msgs]
+    return sim_stats([m for m in diag.msgs if done(m)][-1])
 
 
 def command_for(imu):
@@ -53,6 +81,7 @@ def run_sim(tmp_path, seed, camera=True):
             'rc': g.collect('/rc/in', RcChannels, qos=QoSProfile(depth=50)),
             'clock': g.collect('/clock', Clock, qos=QoSProfile(depth=50)),
         }
+        diag = g.collect('/diagnostics', DiagnosticArray, qos=LATCHED)
         if camera:
             cols['img'] = g.collect('/camera/image_raw', Image, qos=sd)
             cols['info'] = g.collect('/camera/camera_info', CameraInfo, qos=sd)
@@ -69,7 +98,7 @@ def run_sim(tmp_path, seed, camera=True):
         assert code == 0, out
         n_gt = int(DURATION * 200)
         assert cols['gt'].wait_for(n_gt, timeout=5.0), (len(cols['gt']), out[-2000:])
-        return cols, out, answered
+        return cols, final_stats(diag), answered
 
 
 def gt_array(col):
@@ -83,8 +112,8 @@ def gt_array(col):
 
 
 def test_lockstep_is_deterministic_and_topics_follow_the_contract(tmp_path):
-    a, out_a, ans_a = run_sim(tmp_path / 'a', seed=7, camera=True)
-    b, out_b, _ = run_sim(tmp_path / 'b', seed=7, camera=False)
+    a, stats_a, ans_a = run_sim(tmp_path / 'a', seed=7, camera=True)
+    b, stats_b, _ = run_sim(tmp_path / 'b', seed=7, camera=False)
     c, _, _ = run_sim(tmp_path / 'c', seed=8, camera=False)
     ga, gb, gc = gt_array(a['gt']), gt_array(b['gt']), gt_array(c['gt'])
     assert ga.shape == gb.shape == gc.shape == (int(DURATION * 200), 12)
@@ -99,10 +128,10 @@ def test_lockstep_is_deterministic_and_topics_follow_the_contract(tmp_path):
     assert all(imu_a[k] == v for k, v in common)
     # the controller's wobble really moved the vehicle, so identity is not trivial
     assert np.abs(ga[:, 5:7]).max() > 1e-3
-    for out in (out_a, out_b):
-        assert 'lockstep timeouts=0' in out, out[-2000:]
-        assert out.count('rejected (') == 1, out[-2000:]      # one clear warning
-        assert 'outside 1000..2000' in out
+    for st in (stats_a, stats_b):
+        assert st['timeouts'] == 0, st
+        # exactly the one out-of-range answer rejected, for being outside 1000..2000 us
+        assert st['rejected'] == 1 and st['rejected_outside'] == 1, st
     assert BAD_AT_NS in ans_a
 
     # -- contract checks on run a ---------------------------------------------------------
@@ -162,6 +191,7 @@ def test_lockstep_vision_waits_for_each_frame_and_times_out_once(tmp_path):
         g.node.create_subscription(Image, '/camera/image_raw', on_image, qos_profile_sensor_data)
         gt = g.collect('/sim/ground_truth', Odometry, qos=QoSProfile(depth=200))
         g.collect('/imu/data_raw', Imu, qos=qos_profile_sensor_data)
+        diag = g.collect('/diagnostics', DiagnosticArray, qos=LATCHED)
         proc = g.start('quad_sim', 'sim_node', params={
             'time_mode': 'lockstep', 'lockstep_wait_command': False, 'lockstep_vision': True,
             'vision_delay': delay, 'lockstep_timeout': timeout, 'duration': 1.0, 'rig': 'gimbal',
@@ -171,14 +201,14 @@ def test_lockstep_vision_waits_for_each_frame_and_times_out_once(tmp_path):
         out = proc.output()
         assert g.stop(proc) == 0, out
         assert gt.wait_for(200, timeout=5.0)
+        st = final_stats(diag)
     assert len(frames) >= 55
-    assert 'lockstep timeouts=1' in out, out[-1500:]
-    assert out.count('no /vslam/status for frame') == 1
-    # the one timeout is for the skipped frame (the sim names it), and the ground truth
+    assert st['timeouts'] == 1 and st['vision_timeouts'] == 1, st
+    # the one timeout is for the skipped frame (the sim names its stamp), and the ground truth
     # really stalls for ~timeout right after t_skip + delay (this test's receive times can
     # only lengthen a stall, so the largest gap is that one)
+    assert st['last_vision_timeout_ns'] == frames[skip].sec * 10 ** 9 + frames[skip].nanosec
     t_skip = frames[skip].sec + frames[skip].nanosec * 1e-9
-    assert f'no /vslam/status for frame {t_skip:.6f} s' in out, out[-1500:]
     stamps = np.array([m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in gt.msgs])
     gaps = np.diff(np.array(gt.times))
     i = int(np.argmax(gaps))
@@ -206,6 +236,7 @@ def test_realtime_applies_commands_rejects_bad_ones_and_stops_on_sigterm(tmp_pat
 
         g.node.create_subscription(Imu, '/imu/data_raw', on_imu, qos_profile_sensor_data)
         gt = g.collect('/sim/ground_truth', Odometry, qos=QoSProfile(depth=200))
+        diag = g.collect('/diagnostics', DiagnosticArray, qos=LATCHED)
         proc = g.start('quad_sim', 'sim_node', params={
             'time_mode': 'realtime', 'rig': 'free', 'camera_enabled': False,
             'initial_position': [0.0, 0.0, 1.0],
@@ -213,7 +244,11 @@ def test_realtime_applies_commands_rejects_bad_ones_and_stops_on_sigterm(tmp_pat
             'command_max_age': 1.0})
         assert gt.wait_for(1, timeout=20.0, predicate=lambda m: m.pose.pose.position.z > 1.5)
         g.assert_running(proc)
+
+        def rejected(m):    # the three out-of-range and (at least) the two stale ones
+            st = sim_stats(m)
+            return (st is not None and st['rejected_outside'] == 3
+                    and st['rejected_stale'] >= 2)
+        assert diag.wait_for(1, timeout=10.0, predicate=rejected), \
+            ([sim_stats(m) for m in diag.msgs][-3:], proc.tail())
         assert g.stop(proc, sig=signal.SIGTERM) == 0
-        out = proc.output()
-    assert out.count('outside 1000..2000') == 1, out[-1500:]
-    assert out.count('stale:') == 1, out[-1500:]

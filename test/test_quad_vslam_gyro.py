@@ -14,6 +14,10 @@ def _stamp(s):
     return s.sec + s.nanosec * 1e-9
 
 
+def _wxyz(q):
+    return [q.w, q.x, q.y, q.z]
+
+
 def test_gyro_model_publishes_fast_pose(tmp_path):
     from quad_sim.evaluation import metrics
     with RosGraph(tmp_path) as g:
@@ -47,12 +51,10 @@ def test_gyro_model_publishes_fast_pose(tmp_path):
     frame_idx = (pt - 1000.0) * 60.0
     assert np.max(np.abs(frame_idx - np.round(frame_idx))) < 1e-3
     # attitude vs ground truth (the filter starts level at zero yaw like the rig)
-    tq = [(_stamp(m.header.stamp), [m.pose.pose.orientation.x, m.pose.pose.orientation.y,
-                                    m.pose.pose.orientation.z, m.pose.pose.orientation.w])
-          for m in truth.msgs]
+    # metrics.Series takes w, x, y, z (the messages carry x, y, z, w)
+    tq = [(_stamp(m.header.stamp), _wxyz(m.pose.pose.orientation)) for m in truth.msgs]
     ref = metrics.Series([a for a, _ in tq], [b for _, b in tq])
-    est = metrics.Series(ft, [[m.pose.orientation.x, m.pose.orientation.y,
-                               m.pose.orientation.z, m.pose.orientation.w] for m in fast.msgs])
+    est = metrics.Series(ft, [_wxyz(m.pose.orientation) for m in fast.msgs])
     _, e = metrics.attitude_errors(est, ref)
     st = metrics.axis_stats(e)
     print(f'pose_fast {rate:.0f} Hz, RMS', {a: round(st[a]['rms_deg'], 3) for a in st},

@@ -174,23 +174,35 @@ def test_bad_frames_are_skipped(tmp_path):
         good = clock.now().to_msg()
         send(_img(good))
         assert status.wait_for(len(got) + 1, timeout=5.0), vs.tail()
+        # the frames before it were skipped, counted: the encoding and the size
+        assert status.msgs[-1].header.stamp == good and status.msgs[-1].frames_skipped == 2
         send(_img(good))                                      # same stamp again
         older = clock.now().to_msg()
         older.sec -= 5
         send(_img(older))                                     # stamp going backwards
-        send(_img(clock.now().to_msg(), enc='rgb8'))          # converted, processed
-        assert status.wait_for(len(got) + 2, timeout=5.0)
-        time.sleep(0.3)
+        rgb = clock.now().to_msg()
+        send(_img(rgb, enc='rgb8'))                           # converted, processed
+        assert status.wait_for(1, timeout=5.0,
+                               predicate=lambda m: m.header.stamp == rgb), vs.tail()
+        # Statuses arrive in order: none came for the two skipped frames (sent before this
+        # one), which the node counted instead.
         assert len(status) == len(got) + 2
+        assert status.msgs[-1].frames_skipped == 4
         g.assert_running(vs)
         out = vs.output()
         for text in ('before a valid /camera/camera_info', 'unsupported image encoding',
                      'does not match camera info', 'not after the previous',
                      'rgb8 converted'):
             assert text in out, f'no warning {text!r}:\n{out}'
-        # warned once, not per frame
+        # warned once, not per frame: a second bad frame is counted (seen by the status of
+        # the next good frame), not warned again
         send(_img(clock.now().to_msg(), enc='yuv422'))
-        time.sleep(0.2)
+        last = clock.now().to_msg()
+        send(_img(last))
+        assert status.wait_for(1, timeout=5.0,
+                               predicate=lambda m: m.header.stamp == last), vs.tail()
+        assert status.msgs[-1].frames_skipped == 5
+        assert len(status) == len(got) + 3          # one status per processed frame, no more
         assert vs.output().count('unsupported image encoding') == 1
 
 

@@ -33,3 +33,13 @@ float32 latency_ms
 uint32 frames_dropped
 # Times the filter was (re)initialised since start [count]; increments on every reset.
 uint32 reset_count
+# Frames received but not processed since start [count]: bad encoding, size differing from
+# the camera info, stamp not after the previous one, or rejected by the filter (each kind is
+# warned once; this counts every one).
+uint32 frames_skipped
+# EKF updates skipped since start because the innovation covariance was not positive
+# definite (Cholesky failed; the frame's matches were not applied) [count].
+uint32 update_failures
+# Patch warps that failed since start (the feature was searched with its unwarped patch)
+# [count].
+uint32 warp_failures

@@ -21,8 +21,7 @@ import math
 
 import cv2
 import numpy as np
-
-from quad_sim.rotations import euler_to_quat, quat_to_rot
+from quad_common.rotations import euler_to_rotation, to_rotation
 
 R_BC_FORWARD = np.array([[0.0, 0.0, 1.0],
                          [-1.0, 0.0, 0.0],
@@ -54,7 +53,7 @@ class CameraParams:
     @property
     def R_bc(self):
         r, p, y = (math.radians(a) for a in self.mount_rpy_deg)
-        return quat_to_rot(euler_to_quat(r, p, y)) @ R_BC_FORWARD
+        return euler_to_rotation(r, p, y) @ R_BC_FORWARD
 
     @property
     def distorted(self):
@@ -206,7 +205,7 @@ class Camera:
     # -- geometry -----------------------------------------------------------------------------
     def camera_pose(self, p_body, q_body):
         """(R_wc camera -> world, camera centre C [m]) from the body pose."""
-        r_wb = quat_to_rot(q_body)
+        r_wb = to_rotation(q_body)
         return r_wb @ self.R_bc, np.asarray(p_body, float) + r_wb @ self.t_bc
 
     def project(self, pts_world, r_wc, c):

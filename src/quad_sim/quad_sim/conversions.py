@@ -1,12 +1,14 @@
 """numpy <-> ROS message conversions for quad_sim (the only module that knows both).
 
 Conventions (docs/CONTRACT.md): ENU 'map', FLU 'base_link', 'camera_optical' z forward x right
-y down; quaternions x, y, z, w in messages and in the core alike; stamps are integer
-nanoseconds in the core.
+y down; quaternions are x, y, z, w in messages and w, x, y, z (quad_common.rotations) in the
+core: this module is where the order changes. Stamps are integer nanoseconds in the core.
 """
 from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
 import numpy as np
+from quad_common.rotations import from_xyzw, to_xyzw
 from quad_interfaces.msg import MotorCommand, RcChannels
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, FluidPressure, Image, Imu, MagneticField
@@ -107,14 +109,14 @@ def rc_msg(channels_us, ns, rssi=255):
 
 
 def odometry_msg(p, q, v_body, w_body, ns):
-    """nav_msgs/Odometry: pose of base_link in map, twist in base_link."""
+    """nav_msgs/Odometry: pose of base_link in map (q w x y z), twist in base_link."""
     m = Odometry()
     m.header.stamp = time_from_ns(ns)
     m.header.frame_id = MAP_FRAME
     m.child_frame_id = BODY_FRAME
     pos, ori = m.pose.pose.position, m.pose.pose.orientation
     pos.x, pos.y, pos.z = (float(v) for v in p)
-    ori.x, ori.y, ori.z, ori.w = (float(v) for v in q)
+    ori.x, ori.y, ori.z, ori.w = (float(v) for v in to_xyzw(q))
     lin, ang = m.twist.twist.linear, m.twist.twist.angular
     lin.x, lin.y, lin.z = (float(v) for v in v_body)
     ang.x, ang.y, ang.z = (float(v) for v in w_body)
@@ -122,10 +124,10 @@ def odometry_msg(p, q, v_body, w_body, ns):
 
 
 def odometry_to_numpy(m):
-    """(p, q x y z w, v_body, w_body) arrays from nav_msgs/Odometry."""
+    """(p, q w x y z, v_body, w_body) arrays from nav_msgs/Odometry."""
     pp, o = m.pose.pose.position, m.pose.pose.orientation
     lin, ang = m.twist.twist.linear, m.twist.twist.angular
-    return (np.array([pp.x, pp.y, pp.z]), np.array([o.x, o.y, o.z, o.w]),
+    return (np.array([pp.x, pp.y, pp.z]), from_xyzw((o.x, o.y, o.z, o.w)),
             np.array([lin.x, lin.y, lin.z]), np.array([ang.x, ang.y, ang.z]))
 
 
@@ -144,4 +146,28 @@ def motor_command_msg(pwm_us, ns, armed=True):
     m.header.frame_id = BODY_FRAME
     m.pwm_us = [int(p) for p in pwm_us]
     m.armed = bool(armed)
+    return m
+
+
+# sim_node's counters, in the order /diagnostics lists them
+SIM_STATS = ('steps', 'frames', 'timeouts', 'command_timeouts', 'vision_timeouts',
+             'last_vision_timeout_ns', 'resent', 'rejected', 'rejected_outside', 'rejected_nan',
+             'rejected_entries', 'rejected_stale', 'rejected_future', 'rejected_other')
+
+
+def diagnostics_msg(node_name, stats, ns, finished=False):
+    """diagnostic_msgs/DiagnosticArray with one status: sim_node's counters as key/values.
+
+    Level WARN once a lockstep answer timed out or a command was rejected, else OK;
+    `finished` (the duration was reached) is the key/value 'finished' = 'true'."""
+    warn = stats['timeouts'] > 0 or stats['rejected'] > 0
+    st = DiagnosticStatus(
+        level=DiagnosticStatus.WARN if warn else DiagnosticStatus.OK,
+        name=f'{node_name}: simulation', hardware_id='quad_sim',
+        message=(f'timeouts={stats["timeouts"]} rejected={stats["rejected"]}'
+                 + (' finished' if finished else '')))
+    st.values = [KeyValue(key=k, value=str(int(stats[k]))) for k in SIM_STATS]
+    st.values.append(KeyValue(key='finished', value='true' if finished else 'false'))
+    m = DiagnosticArray(status=[st])
+    m.header.stamp = time_from_ns(ns)
     return m

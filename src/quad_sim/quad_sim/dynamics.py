@@ -30,15 +30,23 @@ import math
 
 import numpy as np
 
+from quad_common.rotations import (body_to_euler_rates, euler_rates_to_body, from_euler_rpy,
+                                   to_euler_rpy, to_rotation)
 from quad_sim.params import RPM_TO_RAD_S
-from quad_sim.rotations import (body_to_euler_rates, euler_rates_to_body, euler_to_quat,
-                                quat_to_euler, quat_to_rot)
 
 RIGS = ('free', 'gimbal', 'single_axis')
 
 
+def _floats(v):
+    """Python floats (the integrator's scalar arithmetic is faster on them than on numpy's)."""
+    return [float(x) for x in v]
+
+
 class Quadrotor:
-    """State and integrator. State s = [p(3) v(3) q(4: x y z w) w(3)] plus rotor speeds [rpm]."""
+    """State and integrator. State s = [p(3) v(3) q(4: w x y z) w(3)] plus rotor speeds [rpm].
+
+    q (Hamilton, w-first, quad_common.rotations) rotates body (FLU) vectors into map (ENU).
+    """
 
     def __init__(self, veh, mot, rig='free', rig_limit_deg=20.0, single_axis='pitch',
                  ground_z=None, restitution=0.0):
@@ -54,14 +62,14 @@ class Quadrotor:
         self.ground_z = ground_z
         self.restitution = float(restitution)
         self.s = [0.0] * 13
-        self.s[9] = 1.0
+        self.s[6] = 1.0
         self.rpm = [0.0, 0.0, 0.0, 0.0]
         self.on_ground = False
         self.stop_hits = 0          # number of steps in which a hard stop acted [count]
         self._deriv = self._make_deriv()
 
     # -- set-up -------------------------------------------------------------------------------
-    def reset(self, p=(0.0, 0.0, 0.0), q=(0.0, 0.0, 0.0, 1.0), w=(0.0, 0.0, 0.0),
+    def reset(self, p=(0.0, 0.0, 0.0), q=(1.0, 0.0, 0.0, 0.0), w=(0.0, 0.0, 0.0),
               v=(0.0, 0.0, 0.0), rpm=(0.0, 0.0, 0.0, 0.0)):
         qn = np.asarray(q, dtype=float)
         qn = qn / np.linalg.norm(qn)
@@ -87,7 +95,7 @@ class Quadrotor:
         mx, my, mz = mask
 
         def deriv(s, o1, o2, o3, o4):
-            vx, vy, vz, qx, qy, qz, qw, wx, wy, wz = s[3:13]
+            vx, vy, vz, qw, qx, qy, qz, wx, wy, wz = s[3:13]
             s1, s2, s3, s4 = o1 * o1, o2 * o2, o3 * o3, o4 * o4
             tx = lb * (s4 - s2)
             ty = lb * (s3 - s1)
@@ -108,8 +116,8 @@ class Quadrotor:
                 dvx = a * 2.0 * (qx * qz + qw * qy)
                 dvy = a * 2.0 * (qy * qz - qw * qx)
                 dvz = a * (1.0 - 2.0 * (qx * qx + qy * qy)) - g
-                return (vx, vy, vz, dvx, dvy, dvz, dqx, dqy, dqz, dqw, dwx, dwy, dwz)
-            return (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, dqx, dqy, dqz, dqw, dwx, dwy, dwz)
+                return (vx, vy, vz, dvx, dvy, dvz, dqw, dqx, dqy, dqz, dwx, dwy, dwz)
+            return (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, dqw, dqx, dqy, dqz, dwx, dwy, dwz)
 
         return deriv
 
@@ -139,7 +147,8 @@ class Quadrotor:
         k4 = f(s4, *of)
         h6 = dt / 6.0
         s = [a + h6 * (p + 2.0 * (q + r) + u) for a, p, q, r, u in zip(s, k1, k2, k3, k4)]
-        n = 1.0 / math.sqrt(s[6] * s[6] + s[7] * s[7] + s[8] * s[8] + s[9] * s[9])
+        # |q|^2 summed x, y, z, w (the order fixes the rounding of the trajectory)
+        n = 1.0 / math.sqrt(s[7] * s[7] + s[8] * s[8] + s[9] * s[9] + s[6] * s[6])
         s[6] *= n
         s[7] *= n
         s[8] *= n
@@ -155,7 +164,7 @@ class Quadrotor:
 
     def _gimbal_stops(self):
         s = self.s
-        roll, pitch, yaw = quat_to_euler(s[6:10])
+        roll, pitch, yaw = to_euler_rpy(s[6:10])
         lim = self.limit
         if abs(roll) <= lim and abs(pitch) <= lim:
             return
@@ -169,31 +178,32 @@ class Quadrotor:
             pitch = math.copysign(lim, pitch)
             if dp * pitch > 0:
                 dp = -e * dp
-        s[6:10] = euler_to_quat(roll, pitch, yaw)
-        s[10:13] = euler_rates_to_body(roll, pitch, dr, dp, dy)
+        s[6:10] = _floats(from_euler_rpy(roll, pitch, yaw))
+        s[10:13] = _floats(euler_rates_to_body(roll, pitch, dr, dp, dy))
         self.stop_hits += 1
 
     def _project_single_axis(self):
         s = self.s
-        roll, pitch, _ = quat_to_euler(s[6:10])
+        roll, pitch, _ = to_euler_rpy(s[6:10])
         if self.single_axis == 'pitch':
-            s[6:10] = euler_to_quat(0.0, pitch, 0.0)
+            s[6:10] = _floats(from_euler_rpy(0.0, pitch, 0.0))
             s[10], s[12] = 0.0, 0.0
         else:
-            s[6:10] = euler_to_quat(roll, 0.0, 0.0)
+            s[6:10] = _floats(from_euler_rpy(roll, 0.0, 0.0))
             s[11], s[12] = 0.0, 0.0
 
     def _single_axis_stops(self):
         s = self.s
         i = 10 if self.single_axis == 'roll' else 11
         # Rotation about one fixed axis: angle = 2 atan2(q_axis, w).
-        ang = 2.0 * math.atan2(s[6 + i - 10], s[9])
+        ang = 2.0 * math.atan2(s[7 + i - 10], s[6])
         if abs(ang) <= self.limit:
             return
         ang = math.copysign(self.limit, ang)
         if s[i] * ang > 0:
             s[i] = -self.restitution * s[i]
-        s[6:10] = (euler_to_quat(ang, 0.0, 0.0) if i == 10 else euler_to_quat(0.0, ang, 0.0))
+        s[6:10] = _floats(from_euler_rpy(ang, 0.0, 0.0) if i == 10
+                          else from_euler_rpy(0.0, ang, 0.0))
         self.stop_hits += 1
 
     def _ground_contact(self):
@@ -207,7 +217,7 @@ class Quadrotor:
 
     # -- kinematic override (scripted hand) ----------------------------------------------------
     def set_attitude(self, q, w):
-        """Impose attitude q (x y z w) and body rate w [rad/s]; position held, velocity zero."""
+        """Impose attitude q (w x y z) and body rate w [rad/s]; position held, velocity zero."""
         self.s[3:6] = [0.0, 0.0, 0.0]
         self.s[6:10] = [float(x) for x in q]
         self.s[10:13] = [float(x) for x in w]
@@ -230,7 +240,7 @@ class Quadrotor:
         return np.array(self.s[10:13])
 
     def euler(self):
-        return quat_to_euler(self.s[6:10])
+        return to_euler_rpy(self.s[6:10])
 
     def thrust(self):
         """Total rotor thrust U1 [N] at the current rotor speeds."""
@@ -251,14 +261,14 @@ class Quadrotor:
         """
         if self.rig == 'free' and not self.on_ground and not kinematic:
             return np.array([0.0, 0.0, self.thrust() / self.veh.mass])
-        r = quat_to_rot(self.s[6:10])
+        r = to_rotation(self.s[6:10])
         return r[2, :] * self.veh.g
 
     def angular_momentum_world(self):
         """Body angular momentum I w expressed in world axes [kg m^2/s] (rotors excluded)."""
         veh = self.veh
         w = self.w
-        return quat_to_rot(self.s[6:10]) @ (np.array([veh.Ixx, veh.Iyy, veh.Izz]) * w)
+        return to_rotation(self.s[6:10]) @ (np.array([veh.Ixx, veh.Iyy, veh.Izz]) * w)
 
     def rotational_energy(self):
         veh = self.veh

@@ -8,9 +8,10 @@ which is the thesis model).
 import math
 
 import numpy as np
+from quad_common.contract import PWM_MAX_US, PWM_MIN_US
 
-PWM_VALID_MIN = 1000.0  # contract range of MotorCommand.pwm_us [us]
-PWM_VALID_MAX = 2000.0
+PWM_VALID_MIN = float(PWM_MIN_US)  # contract range of MotorCommand.pwm_us [us]
+PWM_VALID_MAX = float(PWM_MAX_US)
 
 
 def pwm_to_rpm(pwm, mot):

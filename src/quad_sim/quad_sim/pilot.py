@@ -25,11 +25,16 @@ Channel values outside every active segment take the default. Every segment is a
 import math
 import pathlib
 
-from quad_sim.rotations import euler_rates_to_body, euler_to_quat
+from quad_common import contract as rc
+from quad_common.rotations import euler_rates_to_body, from_euler_rpy
 import yaml
 
-N_CHANNELS = 6
-DEFAULT_RC = {1: 1500.0, 2: 1500.0, 3: 1000.0, 4: 1500.0, 5: 1000.0, 6: 1000.0}
+N_CHANNELS = rc.RC_CHANNELS
+# channel number (1-based, as in scenario files) -> pulse width [us]: sticks centred, throttle
+# low, both switches low (attitude source IMU, no shutdown request)
+DEFAULT_RC = {rc.RC_ROLL + 1: rc.RC_CENTER_US, rc.RC_PITCH + 1: rc.RC_CENTER_US,
+              rc.RC_THROTTLE + 1: float(rc.PWM_MIN_US), rc.RC_YAW + 1: rc.RC_CENTER_US,
+              rc.RC_SOURCE + 1: float(rc.PWM_MIN_US), rc.RC_SHUTDOWN + 1: float(rc.PWM_MIN_US)}
 _TYPES = ('step', 'hold', 'ramp', 'sine')
 
 
@@ -51,7 +56,7 @@ class Segment:
                 raise ValueError('ramp needs t1 > t0')
             self.v0, self.v1 = float(spec['from']), float(spec['to'])
         else:
-            self.offset = float(spec.get('offset', 1500.0))
+            self.offset = float(spec.get('offset', rc.RC_CENTER_US))
             self.amp = float(spec['amplitude'])
             self.period = float(spec['period'])
             self.phase = math.radians(float(spec.get('phase_deg', 0.0)))
@@ -135,7 +140,7 @@ class HandScript:
         return env * val, denv * val + env * dval
 
     def attitude(self, t):
-        """(q x y z w, body rate [rad/s], (roll, pitch, yaw) [rad]) at time t."""
+        """(q w x y z, body rate [rad/s], (roll, pitch, yaw) [rad]) at time t."""
         tau = max(0.0, min(t, self.until) - self.t0)
         env, denv = _smoothstep(tau / self.fade)
         denv /= self.fade
@@ -152,7 +157,7 @@ class HandScript:
         if t >= self.until:
             dr = dp = dy = 0.0
         w = euler_rates_to_body(r, p, dr, dp, dy)
-        return euler_to_quat(r, p, y), w, (r, p, y)
+        return from_euler_rpy(r, p, y), w, (r, p, y)
 
 
 class Scenario:

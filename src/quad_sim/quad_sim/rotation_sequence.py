@@ -37,6 +37,7 @@ import sys
 
 import cv2
 import numpy as np
+from quad_common import rotations as rot
 import yaml
 
 G = 9.81  # [m/s^2], as quad_sim's params.py
@@ -49,80 +50,31 @@ class RotationSequenceError(ValueError):
     """Bad input (image, calibration, options); the message is one line."""
 
 
-# -- rotations ------------------------------------------------------------------------------
+# -- rotations (rotation matrices; the mathematics is quad_common.rotations) ---------------
 def euler_to_rot(roll, pitch, yaw):
     """R = Rz(yaw) Ry(pitch) Rx(roll) (ZYX, body -> world); scalars or arrays (N,) -> (N,3,3)."""
     r, p, y = np.broadcast_arrays(*(np.asarray(a, float) for a in (roll, pitch, yaw)))
-    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
-    m = np.empty(r.shape + (3, 3))
-    m[..., 0, 0] = cy * cp
-    m[..., 0, 1] = cy * sp * sr - sy * cr
-    m[..., 0, 2] = cy * sp * cr + sy * sr
-    m[..., 1, 0] = sy * cp
-    m[..., 1, 1] = sy * sp * sr + cy * cr
-    m[..., 1, 2] = sy * sp * cr - cy * sr
-    m[..., 2, 0] = -sp
-    m[..., 2, 1] = cp * sr
-    m[..., 2, 2] = cp * cr
-    return m
+    m = [rot.euler_to_rotation(*v) for v in zip(r.ravel(), p.ravel(), y.ravel())]
+    return np.array(m).reshape(r.shape + (3, 3))
 
 
 def rot_to_euler(m):
     """(roll, pitch, yaw) [rad] of a ZYX rotation matrix."""
-    m = np.asarray(m, float)
-    return (math.atan2(m[2, 1], m[2, 2]), math.asin(max(-1.0, min(1.0, -m[2, 0]))),
-            math.atan2(m[1, 0], m[0, 0]))
+    return tuple(float(a) for a in rot.rotation_to_euler(m))
 
 
 def rot_exp(v):
-    """Rotation matrix of a rotation vector (Rodrigues), float64."""
-    v = np.asarray(v, float)
-    th = float(np.linalg.norm(v))
-    k = np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
-    if th < 1e-8:
-        return np.eye(3) + k + 0.5 * k @ k
-    return np.eye(3) + math.sin(th) / th * k + (1 - math.cos(th)) / th ** 2 * k @ k
+    """Rotation matrix of a rotation vector."""
+    return rot.to_rotation(rot.from_rotvec(v))
 
 
 def rot_log(m):
-    """Rotation vector of a rotation matrix (angle < pi)."""
-    m = np.asarray(m, float)
-    c = max(-1.0, min(1.0, (np.trace(m) - 1.0) / 2.0))
-    th = math.acos(c)
-    w = np.array([m[2, 1] - m[1, 2], m[0, 2] - m[2, 0], m[1, 0] - m[0, 1]])
-    if th < 1e-6:
-        return 0.5 * w
-    return th / (2.0 * math.sin(th)) * w
-
-
-def rot_to_quat(m):
-    """Quaternion (x, y, z, w), w >= 0, of a rotation matrix."""
-    q = np.empty(4)
-    m = np.asarray(m, float)
-    tr = np.trace(m)
-    if tr > 0:
-        s = 2.0 * math.sqrt(tr + 1.0)
-        q[:] = [(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s,
-                0.25 * s]
-    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
-        s = 2.0 * math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
-        q[:] = [0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s,
-                (m[2, 1] - m[1, 2]) / s]
-    elif m[1, 1] > m[2, 2]:
-        s = 2.0 * math.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2])
-        q[:] = [(m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s,
-                (m[0, 2] - m[2, 0]) / s]
-    else:
-        s = 2.0 * math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
-        q[:] = [(m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s,
-                (m[1, 0] - m[0, 1]) / s]
-    if q[3] < 0:
-        q = -q
-    return q / np.linalg.norm(q)
+    """Rotation vector of a rotation matrix (angle <= pi)."""
+    return rot.to_rotvec(rot.from_rotation(m))
 
 
 def angle_between(r1, r2):
-    """Rotation angle [rad] of r1^T r2."""
+    """Rotation angle [rad] of r1^T r2 (from its rotation vector: exact also near zero)."""
     return float(np.linalg.norm(rot_log(np.asarray(r1).T @ np.asarray(r2))))
 
 
@@ -143,10 +95,10 @@ def _smooth(x):
 
 def euler_rates_to_body(rpy, drpy):
     """Body angular rate (FLU) from ZYX Euler angles and their rates, (N,3) arrays."""
-    r, p = rpy[..., 0], rpy[..., 1]
-    dr, dp, dy = drpy[..., 0], drpy[..., 1], drpy[..., 2]
-    sr, cr, sp, cp = np.sin(r), np.cos(r), np.sin(p), np.cos(p)
-    return np.stack([dr - sp * dy, cr * dp + sr * cp * dy, -sr * dp + cr * cp * dy], axis=-1)
+    rpy, drpy = np.asarray(rpy, float), np.asarray(drpy, float)
+    w = [rot.euler_rates_to_body(a[0], a[1], *d)
+         for a, d in zip(rpy.reshape(-1, 3), drpy.reshape(-1, 3))]
+    return np.array(w).reshape(rpy.shape)
 
 
 class Profile:
@@ -550,8 +502,8 @@ class RotationSequence:
         return r[0] if np.ndim(t) == 0 else r
 
     def truth_quat(self, t):
-        """Quaternion (x, y, z, w) of base_link in map at time t."""
-        return rot_to_quat(self.truth(float(t)))
+        """Quaternion (w, x, y, z) of base_link in map at time t."""
+        return rot.from_rotation(self.truth(float(t)))
 
     def body_rate(self, t):
         """Body angular rate (FLU) [rad/s] at t (array t -> (N,3))."""
@@ -869,7 +821,7 @@ def write_bag(seq, out, start_time=1000.0, imu_rate=200.0, imu_kw=None, storage=
         if topic == TOPIC_IMU:
             return msgs.imu(ns, gyro[i], accel[i], gyro_var, accel_var)
         if topic == TOPIC_TRUTH:
-            return msgs.odometry(ns, zero, rot_to_quat(R_true[i]), zero, w_true[i])
+            return msgs.odometry(ns, zero, rot.from_rotation(R_true[i]), zero, w_true[i])
         if topic == TOPIC_INFO:
             return msgs.camera_info(ns, info)
         _progress('frame', i, seq.n_frames, quiet)
@@ -898,7 +850,7 @@ def write_folder(seq, out, start_time=1000.0, imu_rate=200.0, imu_kw=None, masks
             raise OSError(f'{out / "frames"}: cannot write {name}.png')
         if masks:
             cv2.imwrite(str(out / 'masks' / f'{name}.png'), ok.astype(np.uint8) * 255)
-        q = rot_to_quat(R)
+        q = rot.to_xyzw(rot.from_rotation(R))        # TUM: qx qy qz qw
         lines.append(f'{name} 0 0 0 {q[0]:.12f} {q[1]:.12f} {q[2]:.12f} {q[3]:.12f}')
         _progress('frame', k, seq.n_frames, quiet)
     (out / 'truth.tum').write_text('\n'.join(lines) + '\n')

@@ -9,8 +9,7 @@ from dataclasses import dataclass
 import math
 
 import numpy as np
-
-from quad_sim.rotations import quat_to_rot
+from quad_common.rotations import to_rotation
 
 
 @dataclass
@@ -74,8 +73,8 @@ class Magnetometer:
         self.rng = rng
 
     def sample(self, q):
-        """Field in body axes [T] for attitude q (x y z w, body -> world)."""
-        return (quat_to_rot(q).T @ self.field + self.hard_iron
+        """Field in body axes [T] for attitude q (w x y z, body -> world)."""
+        return (to_rotation(q).T @ self.field + self.hard_iron
                 + self.rng.standard_normal(3) * self.noise)
 
 

@@ -14,18 +14,23 @@ lockstep wait wakes as soon as the awaited message arrives. Time modes:
 Sim time starts at start_time (default 1000 s, so a zero stamp always means "unset").
 With duration > 0 the sim stops at that simulated time: on_duration 'exit' ends the process
 with code 0 (after exit_linger_s), 'hold' stops publishing and keeps the node alive.
+Health is data: /diagnostics (diagnostic_msgs/DiagnosticArray, transient local) carries the
+counters (lockstep timeouts, re-sent samples, rejected commands by kind) on every change and
+once more, with finished = true, when the duration is reached.
+Parameters: the table SIM_PARAMS in quad_sim/sim_params.py.
 """
 from dataclasses import replace
 import math
 import os
-import re
 import signal
 import sys
 import threading
 import time
 
 from ament_index_python.packages import get_package_share_directory
+from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
+from quad_common.node import declare, reliable, run, SENSOR_DATA, WarnOnce
 from quad_interfaces.msg import MotorCommand, RcChannels, VslamStatus
 from quad_sim import conversions as cv
 from quad_sim.camera import CameraParams
@@ -33,14 +38,11 @@ from quad_sim.motors import check_command
 from quad_sim.params import load_vehicle
 from quad_sim.pilot import load_scenario
 from quad_sim.sensors import ImuNoise
+from quad_sim.sim_params import check, SIM_PARAMS
 from quad_sim.simulator import SimConfig, Simulator
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 import rclpy
-from rclpy._rclpy_pybind11 import RCLError
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import qos_profile_sensor_data, QoSProfile
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, FluidPressure, Image, Imu, MagneticField
 import yaml
@@ -119,19 +121,21 @@ class SimNode(Node):
         self.mag_var = cfg.mag_noise_t ** 2
         self.baro_var = cfg.baro_noise_pa ** 2
 
-        sd = qos_profile_sensor_data
+        sd = SENSOR_DATA
         self.pub_imu = self.create_publisher(Imu, '/imu/data_raw', sd)
         self.pub_mag = self.create_publisher(MagneticField, '/imu/mag', sd)
         self.pub_baro = self.create_publisher(FluidPressure, '/baro', sd)
         self.pub_img = self.create_publisher(Image, '/camera/image_raw', sd)
         self.pub_info = self.create_publisher(CameraInfo, '/camera/camera_info', sd)
-        self.pub_rc = self.create_publisher(RcChannels, '/rc/in', 10)
+        self.pub_rc = self.create_publisher(RcChannels, '/rc/in', reliable(10))
         # reliable with 1 s of history: a slow recorder or evaluator loses nothing
-        self.pub_gt = self.create_publisher(Odometry, '/sim/ground_truth', QoSProfile(depth=200))
-        self.pub_clock = self.create_publisher(Clock, '/clock', 10)
-        self.create_subscription(MotorCommand, '/motors/command', self._on_command, 10)
+        self.pub_gt = self.create_publisher(Odometry, '/sim/ground_truth', reliable(200))
+        self.pub_clock = self.create_publisher(Clock, '/clock', reliable(10))
+        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics',
+                                              reliable(10, latched=True))
+        self.create_subscription(MotorCommand, '/motors/command', self._on_command, reliable(10))
         if self.wait_vision:
-            self.create_subscription(VslamStatus, '/vslam/status', self._on_status, 10)
+            self.create_subscription(VslamStatus, '/vslam/status', self._on_status, reliable(10))
         if self.sim.camera is not None:
             self.cam_info = self.sim.camera.camera_info()
 
@@ -142,10 +146,11 @@ class SimNode(Node):
         self._safe = None           # last accepted command (pwm, armed)
         self._safe_ns = None
         self._awaited = None
-        self._warned = set()
+        self._warn_once = WarnOnce(self.get_logger())
         self.finished = False
         self._stop = threading.Event()
-        self.stats = {'steps': 0, 'timeouts': 0, 'rejected': 0, 'frames': 0, 'resent': 0}
+        self.stats = dict.fromkeys(cv.SIM_STATS, 0)
+        self._published_stats = None
         self.get_logger().info(
             f'sim_node: rig={cfg.rig} mode={g("time_mode")} physics={self.sim.rate} Hz '
             f'imu={imu_rate:.0f} Hz camera={"on" if self.sim.camera else "off"} '
@@ -156,106 +161,13 @@ class SimNode(Node):
 
     # -- parameters ---------------------------------------------------------------------------
     def _declare_all(self):
-        def dp(name, default, desc, lo=None, hi=None, step=0):
-            d = ParameterDescriptor(description=desc)
-            if lo is not None and isinstance(default, float):
-                d.floating_point_range = [FloatingPointRange(from_value=float(lo),
-                                                             to_value=float(hi), step=0.0)]
-            elif lo is not None and isinstance(default, int) and not isinstance(default, bool):
-                d.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi),
-                                                step=step)]
-            self.declare_parameter(name, default, d)
-
-        dp('time_mode', 'realtime', 'realtime | lockstep')
-        dp('real_time_factor', 1.0, 'realtime pacing: sim seconds per wall second', 0.01, 1000.0)
-        dp('lockstep_timeout', 1.0, 'wall seconds to wait for an answer in lockstep', 0.001, 60.0)
-        dp('lockstep_resend', 0.25, 'lockstep: re-publish an unanswered IMU sample after [s] '
-           '(same stamp; 0 = never)', 0.0, 60.0)
-        dp('lockstep_start_wait', 10.0, 'lockstep: wall seconds to wait at start for the '
-           'awaited publishers (/motors/command, /vslam/status)', 0.0, 600.0)
-        dp('start_subscribers', 0, 'wait (up to lockstep_start_wait) until /imu/data_raw has '
-           'this many subscribers (and /sim/ground_truth one) before the first tick, so that '
-           'a recorder and the estimators see the whole flight', 0, 100)
-        dp('lockstep_wait_command', True, 'lockstep waits for /motors/command per IMU sample')
-        dp('lockstep_vision', False, 'lockstep also waits for /vslam/status per camera frame')
-        dp('vision_delay', 0.1, 'modelled vision processing delay [s]', 0.0, 5.0)
-        dp('duration', 0.0, 'stop after this simulated time [s]; 0 = scenario or forever',
-           0.0, 1e6)
-        dp('on_duration', 'exit', "at duration: 'exit' (code 0) or 'hold'")
-        dp('exit_linger_s', 0.5, 'wall seconds to let subscribers drain before exit', 0.0, 10.0)
-        dp('start_time', 1000.0, 'sim time of the first tick [s]', 0.0, 4e9)
-        dp('seed', 0, 'sensor noise seed', 0, 2 ** 31 - 1)
-        dp('room_seed', 1, 'room texture seed', 0, 2 ** 31 - 1)
-        dp('scenario_file', '', 'pilot/hand scenario YAML (relative: package config dir)')
-        dp('vehicle_file', '', 'vehicle YAML (default: package config/vehicle.yaml)')
-        dp('motor_tau', -1.0, 'motor time constant [s]; < 0 = from the vehicle file', -1.0, 2.0)
-        dp('gyroscopic_term', True, 'rotor gyroscopic term J on/off')
-        dp('rig', 'gimbal', 'free | gimbal | single_axis')
-        dp('rig_limit_deg', 20.0, 'hard stops of gimbal / single-axis rig [deg]', 0.1, 90.0)
-        dp('single_axis', 'pitch', 'free axis of the single-axis rig: roll | pitch')
-        dp('restitution', 0.0, 'hard-stop bounce coefficient [-]', 0.0, 1.0)
-        dp('initial_position', [0.0, 0.0, 1.0], 'base_link in map at start [m]')
-        dp('initial_rpy_deg', [0.0, 0.0, 0.0], 'initial ZYX Euler attitude [deg]')
-        dp('ground_z', 0.0, 'floor height for the free rig [m]', -100.0, 100.0)
-        dp('physics_rate_hz', 1200, 'RK4 rate [Hz]', 1000, 20000)
-        dp('imu_rate_hz', 200.0, 'IMU rate [Hz]', 1.0, 2000.0)
-        dp('mag_rate_hz', 50.0, 'magnetometer rate [Hz]', 0.0, 1000.0)
-        dp('baro_rate_hz', 10.0, 'barometer rate [Hz]', 0.0, 1000.0)
-        dp('rc_rate_hz', 50.0, 'RC rate [Hz]', 0.0, 1000.0)
-        dp('ground_truth_rate_hz', 200.0, 'ground-truth rate [Hz]', 0.0, 2000.0)
-        dp('command_max_age', 0.1, 'commands older than this (sim) are stale [s]', 0.0, 10.0)
-        dp('command_timeout', 0.5, 'realtime: no valid command for this long -> motors off [s]',
-           0.0, 100.0)
-        dp('gyro_noise_density', 3.0e-4, 'gyro white noise [rad/s/sqrt(Hz)]', 0.0, 1.0)
-        dp('gyro_bias_init', 0.005, 'initial gyro bias std [rad/s]', 0.0, 1.0)
-        dp('gyro_bias_walk', 2.0e-5, 'gyro bias random walk [rad/s^2/sqrt(Hz)]', 0.0, 1.0)
-        dp('accel_noise_density', 3.0e-3, 'accel white noise [m/s^2/sqrt(Hz)]', 0.0, 10.0)
-        dp('accel_bias_init', 0.05, 'initial accel bias std [m/s^2]', 0.0, 10.0)
-        dp('accel_bias_walk', 1.0e-4, 'accel bias random walk [m/s^3/sqrt(Hz)]', 0.0, 10.0)
-        dp('mag_field_t', 48e-6, 'Earth field magnitude [T]', 0.0, 1e-3)
-        dp('mag_inclination_deg', 60.0, 'field dip below horizontal [deg]', -90.0, 90.0)
-        dp('mag_declination_deg', 0.0, 'magnetic declination [deg]', -180.0, 180.0)
-        dp('mag_noise_t', 0.3e-6, 'magnetometer noise per sample [T]', 0.0, 1e-3)
-        dp('baro_ground_alt_m', 100.0, 'altitude of the map origin [m MSL]', -500.0, 9000.0)
-        dp('baro_noise_pa', 2.0, 'barometer noise per sample [Pa]', 0.0, 1000.0)
-        dp('camera_enabled', True, 'render and publish camera images')
-        dp('camera_width', 640, 'image width [px]', 16, 4096)
-        dp('camera_height', 480, 'image height [px]', 16, 4096)
-        dp('camera_fx', 500.0, 'focal length x [px]', 1.0, 1e5)
-        dp('camera_fy', 500.0, 'focal length y [px]', 1.0, 1e5)
-        dp('camera_cx', -1.0, 'principal point x [px]; < 0 = image centre', -1.0, 1e5)
-        dp('camera_cy', -1.0, 'principal point y [px]; < 0 = image centre', -1.0, 1e5)
-        dp('camera_distortion', [0.0, 0.0, 0.0, 0.0, 0.0], 'plumb_bob k1 k2 p1 p2 k3')
-        dp('camera_rate_hz', 60.0, 'frame rate [Hz]', 0.1, 1000.0)
-        dp('camera_exposure_s', 0.008, 'exposure (motion blur window) [s]', 0.0, 0.1)
-        dp('camera_noise_std', 2.0, 'pixel noise std [grey levels]', 0.0, 50.0)
-        dp('camera_blur_max_samples', 5, 'max sub-frames for motion blur (1 = off)', 1, 32)
-        dp('camera_blur_px_per_sample', 1.0, 'image motion per extra blur sub-frame [px]',
-           0.1, 100.0)
-        dp('camera_mount_rpy_deg', [0.0, 0.0, 0.0],
-           'extra camera rotation about body x y z on top of forward-looking [deg]')
-        dp('camera_mount_xyz', [0.0, 0.0, 0.0], 'camera centre in base_link [m]')
-        dp('room_bounds', [-4.0, 4.0, -3.0, 3.0, 0.0, 3.0], 'room box x0 x1 y0 y1 z0 z1 [m]')
-        for name, allowed in (('time_mode', ('realtime', 'lockstep')),
-                              ('rig', ('free', 'gimbal', 'single_axis')),
-                              ('single_axis', ('roll', 'pitch')),
-                              ('on_duration', ('exit', 'hold'))):
-            if self._get(name) not in allowed:
-                raise ValueError(f'parameter {name} must be one of {allowed}')
-        for name, n in (('initial_position', 3), ('initial_rpy_deg', 3),
-                        ('camera_distortion', 5), ('camera_mount_rpy_deg', 3),
-                        ('camera_mount_xyz', 3), ('room_bounds', 6)):
-            if len(self._get(name)) != n:
-                raise ValueError(f'parameter {name} needs {n} numbers')
+        """Declare SIM_PARAMS (quad_sim/sim_params.py, the one table) and check its rules."""
+        values = declare(self, SIM_PARAMS)
+        self._params = check({k: list(v) if isinstance(v, (list, tuple)) or hasattr(v, 'tolist')
+                              else v for k, v in values.items()})
 
     def _get(self, name):
-        v = self.get_parameter(name).value
-        return list(v) if isinstance(v, (list, tuple)) or hasattr(v, 'tolist') else v
-
-    def _warn_once(self, key, text):
-        if key not in self._warned:
-            self._warned.add(key)
-            self.get_logger().warning(text + ' (further occurrences are not logged)')
+        return self._params[name]
 
     # -- subscriptions (executor thread) ------------------------------------------------------
     def _on_command(self, msg):
@@ -272,6 +184,7 @@ class SimNode(Node):
             self.stats['rejected'] += 1
             kind = next((k for k in ('outside', 'NaN', 'entries', 'stale', 'future')
                          if k in reason), 'other')
+            self.stats['rejected_' + kind.lower()] += 1
             self._warn_once('cmd:' + kind,
                             f'/motors/command rejected ({reason}); keeping the previous safe '
                             'command (motors off if none)')
@@ -376,6 +289,8 @@ class SimNode(Node):
                 self.pub_rc.publish(cv.rc_msg(sim.rc_sample(), ns))
             if sim.due('gt'):
                 self.pub_gt.publish(cv.odometry_msg(*sim.ground_truth(), ns))
+            if imu_due:
+                self._publish_stats(ns)
             if imu_due and self.wait_cmd:
                 self._wait_command(ns)
             elif not self.wait_cmd:
@@ -391,6 +306,7 @@ class SimNode(Node):
         if self._stop.is_set():
             return
         self.pub_clock.publish(cv.clock_msg(self.t0_ns + sim.tick_ns()))
+        self._publish_stats(self.t0_ns + sim.tick_ns(), finished=True)
         wall = time.monotonic() - wall0
         self.get_logger().info(
             f'duration {self.duration:.3f} s reached after {wall:.2f} s wall '
@@ -421,6 +337,7 @@ class SimNode(Node):
             if self._stop.is_set():
                 return
             self.stats['timeouts'] += 1
+            self.stats['command_timeouts'] += 1
             self._warn_once('lockstep:timeout',
                             f'lockstep: no /motors/command for IMU stamp {ns * 1e-9:.6f} s '
                             f'within {self.timeout} s; reusing the last safe command')
@@ -453,9 +370,19 @@ class SimNode(Node):
             self._status = {s for s in self._status if s > fns}
         if not found and not self._stop.is_set():
             self.stats['timeouts'] += 1
+            self.stats['vision_timeouts'] += 1
+            self.stats['last_vision_timeout_ns'] = fns
             self._warn_once('lockstep:vision',
                             f'lockstep_vision: no /vslam/status for frame {fns * 1e-9:.6f} s '
                             f'within {self.timeout} s; continuing')
+
+    def _publish_stats(self, ns, finished=False):
+        """/diagnostics when a counter changed (steps and frames do not count), or at the end."""
+        key = {k: v for k, v in self.stats.items() if k not in ('steps', 'frames')}
+        if key == self._published_stats and not finished:
+            return
+        self._published_stats = key
+        self.pub_diag.publish(cv.diagnostics_msg(self.get_name(), self.stats, ns, finished))
 
     def shutdown(self):
         self._stop.set()
@@ -463,50 +390,39 @@ class SimNode(Node):
             self._cond.notify_all()
         self._thread.join(2.0)
 
+    def destroy_node(self):
+        self.shutdown()
+        return super().destroy_node()
+
 
 def main(args=None):
     sys.setswitchinterval(0.001)   # let the receiving thread in quickly
-    try:
-        rclpy.init(args=args)
-    except RCLError as e:   # malformed --ros-args or parameter file
-        text = re.sub(r',? at \S+:\d+', '', ' '.join(str(e).split()))
-        print(f'sim_node: cannot start: {text}', file=sys.stderr)
-        return 2
-    node = None
-    code = 0
-    try:
+    failed = []
+
+    def make():
         # Signals must reach the main thread (rclpy's handler), not the simulation thread or
         # OpenCV's worker pool: block them while those threads are created (they inherit the
-        # mask), then unblock here.
+        # mask), then unblock.
         sigs = {signal.SIGINT, signal.SIGTERM}
         old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, sigs)
         try:
-            node = SimNode()
+            return SimNode()
+        except (KeyError, OSError, yaml.YAMLError) as e:    # vehicle or scenario file
+            raise ValueError(f'{type(e).__name__}: {e}') from None
         finally:
             signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
+
+    def spin(node):
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        while rclpy.ok() and not (node.finished and node.on_duration == 'exit'):
-            executor.spin_once(timeout_sec=0.05)
-        code = 1 if getattr(node, 'failed', False) else 0
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ValueError, KeyError, TypeError, OSError, yaml.YAMLError,
-            ParameterException) as e:
-        if not rclpy.ok():
-            return 0    # a shutdown signal arrived while the node was being built
-        print(f'sim_node: configuration error: {e!s}', file=sys.stderr)
-        code = 2
-    except Exception:
-        if rclpy.ok():
-            raise
-        # a shutdown signal arrived while the node was being built: a clean exit
-    finally:
-        if node is not None:
-            node.shutdown()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+        try:
+            while rclpy.ok() and not (node.finished and node.on_duration == 'exit'):
+                executor.spin_once(timeout_sec=0.05)
+        finally:
+            failed.append(getattr(node, 'failed', False))
+
+    code = run('sim_node', make, args=args, spin=spin)
+    return 1 if code == 0 and any(failed) else code
 
 
 if __name__ == '__main__':

@@ -10,12 +10,11 @@ from dataclasses import dataclass
 import math
 
 import numpy as np
-
+from quad_common.rotations import from_euler_rpy, to_rotation
 from quad_sim.camera import Camera, CameraParams, Room
 from quad_sim.dynamics import Quadrotor
 from quad_sim.motors import command_to_rpm
 from quad_sim.pilot import Scenario
-from quad_sim.rotations import euler_to_quat, quat_to_rot
 from quad_sim.sensors import Barometer, earth_field_enu, Imu, ImuNoise, Magnetometer
 
 
@@ -67,7 +66,7 @@ class Simulator:
         self.quad = Quadrotor(veh, mot, cfg.rig, cfg.rig_limit_deg, cfg.single_axis,
                               ground_z=cfg.ground_z if cfg.rig == 'free' else None,
                               restitution=cfg.restitution)
-        q0 = euler_to_quat(*(math.radians(a) for a in cfg.initial_rpy_deg))
+        q0 = from_euler_rpy(*(math.radians(a) for a in cfg.initial_rpy_deg))
         self.quad.reset(p=cfg.initial_position, q=q0)
         self.imu = Imu(imu_noise or ImuNoise(), self.rate / self.every['imu'], r_imu)
         self.mag = Magnetometer(earth_field_enu(cfg.mag_field_t, cfg.mag_inclination_deg,
@@ -152,10 +151,10 @@ class Simulator:
         return self.scenario.rc.channels(self.t)
 
     def ground_truth(self):
-        """(p [m] map, q x y z w, v_body [m/s], w_body [rad/s])."""
+        """(p [m] map, q w x y z, v_body [m/s], w_body [rad/s])."""
         s = self.quad.s
         q = np.array(s[6:10])
-        v_body = quat_to_rot(q).T @ np.array(s[3:6])
+        v_body = to_rotation(q).T @ np.array(s[3:6])
         return np.array(s[0:3]), q, v_body, np.array(s[10:13])
 
     def frame_due(self):

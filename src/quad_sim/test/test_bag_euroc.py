@@ -4,6 +4,7 @@ import pathlib
 import cv2
 import numpy as np
 import pytest
+from quad_common.rotations import from_xyzw, to_xyzw
 from quad_sim.bag import euroc, importer
 from quad_sim.bag.common import make_typestore
 from quad_sim.camera import CameraParams
@@ -13,6 +14,15 @@ import yaml
 
 R = euroc.R_FLU_IMU_EUROC
 T0 = 1403715273262142976            # a EuRoC-like ns stamp
+
+
+def wxyz(r):
+    """w-first quaternions (N, 4) of a scipy Rotation (scipy is x, y, z, w)."""
+    return np.array([from_xyzw(q) for q in np.reshape(r.as_quat(), (-1, 4))])
+
+
+def scipy_rot(q_wxyz):
+    return Rotation.from_quat(to_xyzw(q_wxyz))
 
 
 def test_euroc_preset_is_a_rotation_with_imu_x_up_and_z_forward():
@@ -60,13 +70,13 @@ def test_camera_mount_forward_and_rpy_convention():
 def test_truth_attitude_becomes_base_link_in_map_xyzw():
     # base_link level, yaw 30 deg in map; the IMU is base_link rotated by R_flu_imu^T
     R_map_base = Rotation.from_euler('z', 30, degrees=True).as_matrix()
-    q_world_imu = Rotation.from_matrix(R_map_base @ R).as_quat()[None]
+    q_world_imu = wxyz(Rotation.from_matrix(R_map_base @ R))
     q = euroc.truth_to_base(q_world_imu, R)[0]
     s, c = np.sin(np.radians(15)), np.cos(np.radians(15))
-    np.testing.assert_allclose(q, [0.0, 0.0, s, c], atol=1e-12)     # x, y, z, w
+    np.testing.assert_allclose(q, [c, 0.0, 0.0, s], atol=1e-12)     # w, x, y, z
     # gravity predicted by the converted truth = FLU accel at rest (the IMU's own reading)
-    accel_imu = Rotation.from_quat(q_world_imu[0]).inv().apply([0, 0, 9.81])
-    np.testing.assert_allclose(Rotation.from_quat(q).inv().apply([0, 0, 9.81]),
+    accel_imu = scipy_rot(q_world_imu[0]).inv().apply([0, 0, 9.81])
+    np.testing.assert_allclose(scipy_rot(q).inv().apply([0, 0, 9.81]),
                                euroc.rotate_vectors(R, accel_imu[None])[0], atol=1e-12)
 
 
@@ -74,7 +84,7 @@ def test_body_twist_from_finite_differences():
     ns = T0 + 50_000_000 * np.arange(40, dtype=np.int64)
     t = (ns - T0) * 1e-9
     yaw = 0.5 * t                       # 0.5 rad/s about z
-    q = Rotation.from_euler('z', yaw[:, None]).as_quat()
+    q = wxyz(Rotation.from_euler('z', yaw[:, None]))
     p = np.column_stack([np.cos(yaw), np.sin(yaw), 0.2 * t])   # circle of radius 1
     v, w = euroc.body_twist(ns, p, q)
     np.testing.assert_allclose(w, np.tile([0, 0, 0.5], (len(t), 1)), atol=1e-9)
@@ -151,7 +161,7 @@ def test_read_truth_formats_exact_ns_and_xyzw(tmp_path, fmt):
     assert list(tr.ns) == [T0 + k * 50_000_000 for k in range(4)]   # no float rounding
     q_base = euroc.truth_to_base(tr.q, R)
     s, c = np.sin(np.radians(15)), np.cos(np.radians(15))
-    np.testing.assert_allclose(q_base, np.tile([0, 0, s, c], (4, 1)), atol=1e-9)
+    np.testing.assert_allclose(q_base, np.tile([c, 0, 0, s], (4, 1)), atol=1e-9)   # w x y z
     np.testing.assert_allclose(tr.p[:, 0], [0.0, 0.1, 0.2, 0.3])
 
 

@@ -5,8 +5,8 @@ import cv2
 import numpy as np
 import pytest
 
+from quad_common.rotations import from_euler_rpy, to_rotation
 from quad_sim.camera import Camera, CameraParams, R_BC_FORWARD, Room
-from quad_sim.rotations import euler_to_quat, quat_to_rot
 
 PX_PER_M = 128.0
 BG = 60
@@ -68,7 +68,7 @@ def test_points_project_where_camera_info_says(room, fine_room, dist, pose, fine
     k = np.array(info['k']).reshape(3, 3)
     d = np.array(info['d'])
     p, rpy = pose
-    r_wc, c = cam.camera_pose(p, euler_to_quat(*(math.radians(a) for a in rpy)))
+    r_wc, c = cam.camera_pose(p, from_euler_rpy(*(math.radians(a) for a in rpy)))
     img = cam.render([(r_wc, c)])
     pts = np.vstack([s.dots for s in room.surfaces])
     pc = (pts - c) @ r_wc
@@ -89,14 +89,14 @@ def test_points_project_where_camera_info_says(room, fine_room, dist, pose, fine
 
 def test_default_mount_is_forward_looking(room):
     cam = Camera(CameraParams(noise_std=0.0), room)
-    r_wc, c = cam.camera_pose((0, 0, 1), (0, 0, 0, 1))
+    r_wc, c = cam.camera_pose((0, 0, 1), (1, 0, 0, 0))
     assert r_wc @ [0, 0, 1] == pytest.approx([1, 0, 0])    # optical z = body forward
     assert r_wc @ [1, 0, 0] == pytest.approx([0, -1, 0])   # optical x = body right
     assert r_wc @ [0, 1, 0] == pytest.approx([0, 0, -1])   # optical y = body down
     assert np.allclose(R_BC_FORWARD @ R_BC_FORWARD.T, np.eye(3))
     # a tilted mount: pitched 30 deg down about body y
     cam2 = Camera(CameraParams(noise_std=0.0, mount_rpy_deg=(0, 30, 0)), room)
-    z = cam2.camera_pose((0, 0, 1), (0, 0, 0, 1))[0] @ [0, 0, 1]
+    z = cam2.camera_pose((0, 0, 1), (1, 0, 0, 0))[0] @ [0, 0, 1]
     assert z == pytest.approx([math.cos(math.radians(30)), 0, -math.sin(math.radians(30))])
 
 
@@ -105,14 +105,14 @@ def test_no_gaps_between_surfaces():
     cam = Camera(CameraParams(noise_std=0.0), room)
     for yaw in np.linspace(0, 2 * math.pi, 24, endpoint=False):
         for roll, pitch in ((0.0, 0.0), (0.35, -0.3), (-0.3, 0.35)):
-            q = euler_to_quat(roll, pitch, yaw)
+            q = from_euler_rpy(roll, pitch, yaw)
             img = cam.render([cam.camera_pose((0.7, -0.4, 1.1), q)])
             assert np.all(img == 128)
 
 
 def test_noise_and_seed():
     room = Room(px_per_m=64.0, seed=2)
-    pose = [(quat_to_rot(euler_to_quat(0, 0, 0)) @ R_BC_FORWARD, np.array([0, 0, 1.0]))]
+    pose = [(to_rotation(from_euler_rpy(0, 0, 0)) @ R_BC_FORWARD, np.array([0, 0, 1.0]))]
     clean = Camera(CameraParams(noise_std=0.0), room).render(pose).astype(float)
     a = Camera(CameraParams(noise_std=3.0), room, seed=7).render(pose).astype(float)
     b = Camera(CameraParams(noise_std=3.0), room, seed=7).render(pose).astype(float)
@@ -124,10 +124,10 @@ def test_noise_and_seed():
 
 def test_motion_blur_from_rotation(room):
     cam = Camera(CameraParams(noise_std=0.0, exposure_s=0.01), room)
-    still = [cam.camera_pose((0, 0, 1.25), euler_to_quat(0, 0, 0.0))] * 9
+    still = [cam.camera_pose((0, 0, 1.25), from_euler_rpy(0, 0, 0.0))] * 9
     assert cam.blur_samples(still[0], still[-1]) == 1
     # 3 rad/s yaw during 10 ms: 0.03 rad ~ 15 px of horizontal image motion
-    moving = [cam.camera_pose((0, 0, 1.25), euler_to_quat(0, 0, a))
+    moving = [cam.camera_pose((0, 0, 1.25), from_euler_rpy(0, 0, a))
               for a in np.linspace(-0.015, 0.015, 9)]
     assert cam.blur_samples(moving[0], moving[-1]) == cam.p.blur_max_samples
     pts = np.vstack([s.dots for s in room.surfaces])

@@ -23,11 +23,12 @@ def test_imu_message():
 
 
 def test_odometry_round_trip_keeps_xyzw_order():
-    q = np.array([0.1, -0.2, 0.3, 0.9])
+    q = np.array([0.9, 0.1, -0.2, 0.3])        # core: w, x, y, z
     q /= np.linalg.norm(q)
     m = cv.odometry_msg([1, 2, 3], q, [0.1, 0, 0], [0, 0, 1.0], 5)
     assert m.header.frame_id == 'map' and m.child_frame_id == 'base_link'
-    assert m.pose.pose.orientation.w == pytest.approx(q[3])
+    o = m.pose.pose.orientation                 # message: x, y, z, w
+    assert (o.x, o.y, o.z, o.w) == pytest.approx((q[1], q[2], q[3], q[0]))
     p, q2, v, w = cv.odometry_to_numpy(m)
     assert np.allclose(p, [1, 2, 3]) and np.allclose(q2, q) and np.allclose(w, [0, 0, 1])
 

@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
+from quad_common.rotations import from_euler_rpy, to_rotation
 from quad_sim.dynamics import Quadrotor
 from quad_sim.params import hover_rpm, MotorParams, RPM_TO_RAD_S, VehicleParams
-from quad_sim.rotations import euler_to_quat, quat_to_rot
 
 VEH = VehicleParams()
 MOT = MotorParams()
@@ -48,7 +48,7 @@ def test_motor_lag_first_order():
 
 def test_torque_free_spin_conserves_momentum_and_energy():
     quad = Quadrotor(VEH, MOT, 'free')
-    quad.reset(p=(0, 0, 50.0), q=euler_to_quat(0.3, -0.2, 1.0), w=(2.0, 6.0, -1.5))
+    quad.reset(p=(0, 0, 50.0), q=from_euler_rpy(0.3, -0.2, 1.0), w=(2.0, 6.0, -1.5))
     l0, e0 = quad.angular_momentum_world(), quad.rotational_energy()
     run(quad, (0.0,) * 4, 10.0)
     l1, e1 = quad.angular_momentum_world(), quad.rotational_energy()
@@ -68,7 +68,7 @@ def test_gyroscopic_term_conserves_total_momentum():
     omega_r = (-rpm[0] + rpm[1] - rpm[2] + rpm[3]) * RPM_TO_RAD_S
 
     def total():
-        r = quat_to_rot(quad.q)
+        r = to_rotation(quad.q)
         h_rotor = np.array([0.0, 0.0, -VEH.J * omega_r])
         return r @ (np.array([VEH.Ixx, VEH.Iyy, VEH.Izz]) * quad.w + h_rotor)
 
@@ -152,7 +152,7 @@ def test_accelerometer_reads_g_up_on_the_rig():
     quad.reset()
     run(quad, (hover_rpm(VEH) * 1.3,) * 4, 0.5)      # thrust does not matter on the pivot
     assert quad.specific_force() == pytest.approx([0, 0, VEH.g], abs=1e-12)
-    q = euler_to_quat(0.0, math.radians(10.0), 0.0)   # nose down 10 deg
+    q = from_euler_rpy(0.0, math.radians(10.0), 0.0)   # nose down 10 deg
     quad.reset(q=q)
     f = quad.specific_force()
     assert f == pytest.approx([-VEH.g * math.sin(math.radians(10)), 0,

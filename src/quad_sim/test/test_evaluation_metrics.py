@@ -1,8 +1,20 @@
-"""Evaluation numerics: Euler conversion, interpolation, statistics, step responses."""
+"""Evaluation numerics: Euler conversion, interpolation, statistics, step responses.
+
+scipy's Rotation (x, y, z, w) is the independent reference for the w-first core.
+"""
 import numpy as np
 import pytest
+from quad_common.rotations import from_xyzw, to_xyzw
 from quad_sim.evaluation import metrics
-from scipy.spatial.transform import Rotation
+from scipy.spatial.transform import Rotation, Slerp
+
+
+def scipy_rot(q_wxyz):
+    return Rotation.from_quat(np.array([to_xyzw(q) for q in np.reshape(q_wxyz, (-1, 4))]))
+
+
+def wxyz(r):
+    return np.array([from_xyzw(q) for q in np.reshape(r.as_quat(), (-1, 4))])
 
 
 def test_euler_roundtrip_and_convention():
@@ -12,10 +24,27 @@ def test_euler_roundtrip_and_convention():
     q = metrics.euler_deg_to_quat(e)
     np.testing.assert_allclose(metrics.quat_to_euler_deg(q), e, atol=1e-9)
     # Z-Y-X: yaw 90° turns body x onto map y (ENU north); roll 90° turns body y onto map z.
-    r = Rotation.from_quat(metrics.euler_deg_to_quat([[0, 0, 90]])[0])
+    r = scipy_rot(metrics.euler_deg_to_quat([[0, 0, 90]]))[0]
     np.testing.assert_allclose(r.apply([1, 0, 0]), [0, 1, 0], atol=1e-12)
-    r = Rotation.from_quat(metrics.euler_deg_to_quat([[90, 0, 0]])[0])
+    r = scipy_rot(metrics.euler_deg_to_quat([[90, 0, 0]]))[0]
     np.testing.assert_allclose(r.apply([0, 1, 0]), [0, 0, 1], atol=1e-12)
+    # the same Z-Y-X angles as scipy's intrinsic 'ZYX'
+    np.testing.assert_allclose(scipy_rot(q).as_euler('ZYX', degrees=True)[:, ::-1], e,
+                               atol=1e-9)
+
+
+def test_slerp_and_mean_match_scipy():
+    rng = np.random.default_rng(7)
+    t = np.linspace(0.0, 4.0, 41)
+    ref = metrics.Series(t, wxyz(Rotation.from_rotvec(rng.normal(0, 0.4, (41, 3)))))
+    ts = np.sort(rng.uniform(-0.5, 4.5, 300))
+    inside, q = metrics.interpolate(ref, ts)
+    assert inside.sum() == np.sum((ts >= 0.0) & (ts <= 4.0))
+    expected = Slerp(ref.t, scipy_rot(ref.q))(ts[inside])
+    np.testing.assert_allclose(np.abs(np.sum(q * wxyz(expected), axis=1)), 1.0, atol=1e-12)
+    qs = wxyz(Rotation.from_rotvec(rng.normal(0, 0.2, (100, 3))))
+    m = metrics.mean_rotation(qs)
+    assert abs(np.dot(m, wxyz(scipy_rot(qs).mean())[0])) == pytest.approx(1.0, abs=1e-12)
 
 
 def test_errors_against_interpolated_reference():
@@ -60,7 +89,7 @@ def test_change_times_and_settled_mask():
 
 
 def test_tum_format():
-    lines = metrics.tum_lines([1.5], [[0, 0, 0, 1]], [[1, 2, 3]])
+    lines = metrics.tum_lines([1.5], [[1, 0, 0, 0]], [[1, 2, 3]])     # w-first identity
     assert lines == ['1.500000000 1.000000 2.000000 3.000000 0.000000000 0.000000000 '
                      '0.000000000 1.000000000']
 
@@ -72,7 +101,7 @@ def test_align_world_removes_constant_frame_rotation():
     truth = metrics.Series(t, metrics.euler_deg_to_quat(truth_e))
     w = Rotation.from_euler('ZYX', [2.0, -0.5, 1.0], degrees=True)  # yaw, pitch, roll offset
     noise = Rotation.from_rotvec(rng.normal(0, np.radians(0.05), (len(t), 3)))
-    est = metrics.Series(t, (w * Rotation.from_quat(truth.q) * noise).as_quat())
+    est = metrics.Series(t, wxyz(w * scipy_rot(truth.q) * noise))
     _, err = metrics.attitude_errors(est, truth)
     assert metrics.axis_stats(err)['yaw']['rms_deg'] > 1.5  # raw: the offset dominates
     aligned, w_est, angle = metrics.align_world(est, truth)

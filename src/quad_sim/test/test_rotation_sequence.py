@@ -405,7 +405,7 @@ def test_cli_writes_a_contract_bag(tmp_path, capsys):
             if conn.topic == '/sim/ground_truth':
                 o = m.pose.pose.orientation
                 assert m.header.frame_id == 'map' and m.child_frame_id == 'base_link'
-                assert np.allclose([o.x, o.y, o.z, o.w], seq.truth_quat(t), atol=1e-9)
+                assert np.allclose([o.w, o.x, o.y, o.z], seq.truth_quat(t), atol=1e-9)
                 w = m.twist.twist.angular
                 assert np.allclose([w.x, w.y, w.z], seq.body_rate(t), atol=1e-9)
             elif conn.topic == '/imu/data_raw':

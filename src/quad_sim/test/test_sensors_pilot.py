@@ -4,10 +4,10 @@ import math
 import numpy as np
 import pytest
 
+from quad_common.rotations import (body_to_euler_rates, euler_rates_to_body, from_euler_rpy,
+                                   from_rotation, to_euler_rpy, to_rotation)
 from quad_sim.params import hover_pwm, MotorParams, VehicleParams
 from quad_sim.pilot import HandScript, RcScript, Scenario
-from quad_sim.rotations import (body_to_euler_rates, euler_rates_to_body, euler_to_quat,
-                                quat_to_euler, quat_to_rot, rot_to_quat)
 from quad_sim.sensors import earth_field_enu, Imu, ImuNoise, isa_pressure, Magnetometer
 from quad_sim.simulator import SimConfig, Simulator
 
@@ -18,17 +18,17 @@ def test_rotation_round_trips():
     rng = np.random.default_rng(3)
     for _ in range(50):
         rpy = rng.uniform([-3, -1.5, -3], [3, 1.5, 3])
-        q = euler_to_quat(*rpy)
-        assert quat_to_euler(q) == pytest.approx(tuple(rpy), abs=1e-9)
-        r = quat_to_rot(q)
+        q = from_euler_rpy(*rpy)
+        assert to_euler_rpy(q) == pytest.approx(tuple(rpy), abs=1e-9)
+        r = to_rotation(q)
         assert r @ r.T == pytest.approx(np.eye(3), abs=1e-12)
-        q2 = rot_to_quat(r)
+        q2 = from_rotation(r)
         assert abs(abs(np.dot(q2, q)) - 1.0) < 1e-12
         rates = rng.normal(size=3)
         w = euler_rates_to_body(rpy[0], rpy[1], *rates)
         assert body_to_euler_rates(rpy[0], rpy[1], *w) == pytest.approx(tuple(rates))
     # yaw +90 deg turns body x (forward) into world y (north)
-    assert quat_to_rot(euler_to_quat(0, 0, math.pi / 2)) @ [1, 0, 0] == pytest.approx([0, 1, 0])
+    assert to_rotation(from_euler_rpy(0, 0, math.pi / 2)) @ [1, 0, 0] == pytest.approx([0, 1, 0])
 
 
 def test_imu_noise_statistics_and_seed():
@@ -62,7 +62,7 @@ def test_magnetometer_and_barometer():
     assert math.degrees(math.atan2(-f[2], np.hypot(f[0], f[1]))) == pytest.approx(60.0)
     mag = Magnetometer(f, 0.0, np.random.default_rng(0))
     # facing north (yaw +90 deg in ENU) the horizontal field points along body +x
-    m = mag.sample(euler_to_quat(0, 0, math.pi / 2))
+    m = mag.sample(from_euler_rpy(0, 0, math.pi / 2))
     assert m == pytest.approx([f[1], 0, f[2]], abs=1e-15)
     assert isa_pressure(0.0) == pytest.approx(101325.0)
     assert isa_pressure(11.0) - isa_pressure(10.0) == pytest.approx(-12.0, abs=0.2)
@@ -100,8 +100,8 @@ def test_hand_trajectory_rates_match_attitude_and_stay_in_limits():
         q2 = hand.attitude(t + h)[0]
         # body rate from the quaternion's finite difference: dq = 0.5 q (x) (w, 0)
         dq = (np.array(q2) - np.array(q)) / h
-        x, yv, z, wq = q
-        m = np.array([[wq, -z, yv], [z, wq, -x], [-yv, x, wq], [-x, -yv, -z]])
+        wq, x, yv, z = q
+        m = np.array([[-x, -yv, -z], [wq, -z, yv], [z, wq, -x], [-yv, x, wq]])   # dw dx dy dz
         w_fd = 2 * np.linalg.lstsq(m, dq, rcond=None)[0]
         assert w_fd == pytest.approx(w, abs=1e-4)
     assert hand.attitude(0.2)[2] == pytest.approx((0, 0, 0))
@@ -168,5 +168,5 @@ def test_simulator_hand_drives_the_attitude():
         sim.step()
     _, q, _, w = sim.ground_truth()
     expected = HandScript(spec['hand']).attitude(1.5)
-    assert quat_to_euler(q) == pytest.approx(expected[2], abs=1e-12)
+    assert to_euler_rpy(q) == pytest.approx(expected[2], abs=1e-12)
     assert w == pytest.approx(expected[1], abs=1e-12)

@@ -1,12 +1,13 @@
-# camera_node parameters.
+# camera_node parameters: written from quad_vslam/params.py (CAMERA_NODE) by
+# `python -m quad_vslam.params --write`; edit the table, not this file.
 /camera_node:
   ros__parameters:
-    source: '0'                 # device index/path, video file, or image folder
-    calibration_file: ''        # camera_calibration YAML (ROS camera driver format)
-    frame_id: camera_optical
-    rate: 30.0                  # folders / files [Hz]; 0 = the file's own rate
-    width: 640                  # requested device size [px]
-    height: 480
-    fps: 30.0                   # requested device rate [Hz]
-    loop: true
-    retry_period: 1.0           # [s]
+    source: '0'  # device index or path, video file, or image folder
+    calibration_file: ''  # camera_calibration YAML (the ROS camera driver format); empty = uncalibrated guess (fx = fy = width)
+    frame_id: camera_optical  # frame_id of image and camera info
+    rate: 30.0  # frame rate for folders and files; 0 = the file's own rate [Hz]
+    width: 640  # requested device width [px]
+    height: 480  # requested device height [px]
+    fps: 30.0  # requested device frame rate [Hz]
+    loop: true  # restart a file or folder at its end (else stop publishing)
+    retry_period: 1.0  # time between attempts to reopen a lost device [s]

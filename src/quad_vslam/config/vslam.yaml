@@ -1,50 +1,50 @@
-# vslam_node parameters (ranges and descriptions are declared in quad_vslam/vslam_node.py).
+# vslam_node parameters: written from quad_vslam/params.py (VSLAM_NODE) by
+# `python -m quad_vslam.params --write`; edit the table, not this file.
 /vslam_node:
   ros__parameters:
-    max_features: 15          # features in the state at most (thesis: 15)
-    min_visible: 5            # add features when fewer are predicted visible (thesis: 5)
-    max_new_per_frame: 4      # features initialised per frame at most
-    rho0: 0.1                 # initial inverse depth [1/unit] (thesis)
-    rho_var: 0.5              # initial inverse-depth variance [1/unit^2] (thesis)
-    pixel_var: 0.25           # measurement noise R [px^2] (thesis)
-    sigma_a: 1.0              # linear acceleration noise [unit/s^2]
-    sigma_alpha: 12.0         # angular acceleration noise [rad/s^2]
-    noise_dt_ref: 0.0333333   # sigmas hold at this frame interval [s]; 0 = thesis form
-    init_v_std: 0.05          # initial velocity std [unit/s]
-    init_w_std: 0.05          # initial angular-rate std [rad/s]
-    patch_half: 10            # 21x21 patches (thesis)
-    patch_warp: true          # warp patches by the predicted camera rotation
-    ncc_min: 0.80             # NCC acceptance (thesis)
-    unique_margin: 0.1        # ambiguous match (second peak this close) rejected; 0 = off
-    distinct_radius: 30.0     # new features need no repeat this near [px]; 0 = off
-    chi2_search: 5.991        # 95 % search ellipse (2 dof)
-    chi2_gate: 9.21           # 99 % innovation gate (2 dof)
-    max_search_half: 50.0     # search box half size limit [px]
-    fail_score: 10.0          # score added when visible but not found (thesis)
-    delete_attempts: 10
-    delete_ratio: 0.5
-    delete_consecutive: 6
-    min_feature_distance: 25.0  # [px]
-    detect_quality: 0.02
-    cartesian_conversion: false
-    linearity_threshold: 0.1
-    lost_frames: 8
-    nis_lost: 40.0
-    nis_lost_frames: 4
-    camera_mount_rpy_deg: [0.0, 0.0, 0.0]   # extra rotation of the forward-looking mount
-    align_on_start: false
-    align_delay: 0.0          # [s] align this long after the first image (IMU settled)
-    imu_max_age: 0.5          # [s]
-    map_frame: map
-    map_publish_every: 5
-    # beyond the thesis (defaults keep the thesis filter)
-    motion_model: constant_velocity   # or 'gyro': /imu/data_raw drives the attitude prediction
-    gyro_noise: 1.0e-3        # gyro white-noise density [rad/s/sqrt(Hz)]
-    gyro_bias_walk: 1.0e-4    # gyro bias random walk [rad/s^2/sqrt(Hz)]
-    gyro_init_bias_std: 0.1   # [rad/s] (EuRoC's ADIS16448 starts 4.5 deg/s off)
-    latency_compensation: true  # gyro: frames applied at their capture stamp
-    imu_buffer_s: 1.0         # [s]
-    ransac: false             # 1-point RANSAC on the matches
-    ransac_threshold_px: 1.5  # [px]
-    coarse_to_fine: false     # half-resolution search first for large search boxes
-    pyramid_min_half: 16.0    # [px]
+    max_features: 15  # features in the state at most [count]
+    min_visible: 5  # add features when fewer are predicted visible [count]
+    max_new_per_frame: 4  # features initialised per frame at most [count]
+    rho0: 0.1  # initial inverse depth [1/unit]
+    rho_var: 0.5  # initial inverse-depth variance [1/unit^2]
+    pixel_var: 0.25  # measurement noise R [px^2]
+    sigma_a: 1.0  # linear acceleration noise [unit/s^2]
+    sigma_alpha: 12.0  # angular acceleration noise [rad/s^2]
+    noise_dt_ref: 0.03333333333333333  # the noise sigmas hold at this frame interval, scaled as continuous noise at other rates; 0 = the thesis per-frame form [s]
+    init_v_std: 0.05  # initial velocity std [unit/s]
+    init_w_std: 0.05  # initial angular-rate std [rad/s]
+    patch_half: 10  # patch half size (10 -> 21x21 patches) [px]
+    patch_warp: true  # warp patches by the predicted camera rotation
+    ncc_min: 0.8  # accept NCC peaks at or above
+    unique_margin: 0.1  # reject a match when another correlation peak in the search ellipse scores within this of the best (repeated texture); 0 = off
+    distinct_radius: 30.0  # new features need no repeat of their patch this near; 0 = off [px]
+    chi2_search: 5.991  # search ellipse chi^2 (2 dof; 5.991 = 95 %)
+    chi2_gate: 9.21  # innovation gate chi^2 (2 dof; 9.21 = 99 %)
+    max_search_half: 50.0  # search box half size limit [px]
+    fail_score: 10.0  # score added when predicted visible and not found
+    delete_attempts: 10  # searches before the match-ratio test [count]
+    delete_ratio: 0.5  # delete when matched / attempts falls below this
+    delete_consecutive: 6  # delete after this many failed searches in a row [count]
+    min_feature_distance: 25.0  # new features this far from the predicted ones [px]
+    detect_quality: 0.02  # goodFeaturesToTrack quality level
+    cartesian_conversion: false  # convert low-linearity features to XYZ
+    linearity_threshold: 0.1  # Civera's linearity index threshold
+    lost_frames: 8  # frames with nothing matched before LOST [count]
+    nis_lost: 40.0  # mean NIS above this ...
+    nis_lost_frames: 4  # ... for this many frames in a row -> LOST [count]
+    camera_mount_rpy_deg: [0.0, 0.0, 0.0]  # camera mount rotation about body x y z applied to the forward-looking camera_optical mount [deg]
+    align_on_start: false  # align the attitude to the first /imu/data orientation
+    align_delay: 0.0  # align_on_start: align at the first frame this long (stamp time) after the first image, once /imu/data has started, so the IMU estimate has settled [s]
+    imu_max_age: 0.5  # IMU attitude older than this (vs the image stamp) is not used [s]
+    map_frame: map  # map frame
+    map_publish_every: 5  # publish /vslam/map every n processed frames [count]
+    motion_model: constant_velocity  # 'constant_velocity' (the thesis) or 'gyro' (attitude propagated with the bias-estimated /imu/data_raw gyro; /vslam/pose_fast at the IMU rate)
+    gyro_noise: 0.001  # gyro white-noise density in the filter [rad/s/sqrt(Hz)]
+    gyro_bias_walk: 0.0001  # gyro bias random walk [rad/s^2/sqrt(Hz)]
+    gyro_init_bias_std: 0.1  # initial gyro bias std; MEMS gyros start several deg/s off (EuRoC's ADIS16448: 4.5 deg/s) [rad/s]
+    latency_compensation: true  # gyro model: apply each frame at its capture stamp through the IMU buffer
+    imu_buffer_s: 1.0  # IMU history kept for late frames [s]
+    ransac: false  # 1-point RANSAC on the matches (both models)
+    ransac_threshold_px: 1.5  # 1-point RANSAC low-innovation inlier threshold [px]
+    coarse_to_fine: false  # half-resolution search first when the search box is large (both models)
+    pyramid_min_half: 16.0  # search boxes larger than this go coarse-to-fine [px]

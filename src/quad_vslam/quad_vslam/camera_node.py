@@ -7,71 +7,50 @@ camera_calibration YAML file (the format ROS camera drivers read).
 import sys
 
 import numpy as np
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from quad_common import node as qnode
 import rclpy
-from rclpy._rclpy_pybind11 import RCLError
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, Image
 
 from . import conversions as conv
+from . import params
 from .calibration import CalibrationError, CameraCalibration, load_calibration
 from .frame_source import open_source, SourceError, to_mono8
 
 
-def _fdesc(desc, lo, hi):
-    return ParameterDescriptor(description=desc, floating_point_range=[
-        FloatingPointRange(from_value=lo, to_value=hi, step=0.0)])
-
-
-def _idesc(desc, lo, hi):
-    return ParameterDescriptor(description=desc, integer_range=[
-        IntegerRange(from_value=lo, to_value=hi, step=1)])
+class CameraError(Exception):
+    """An unusable calibration file or source: camera_node exits 1 with this one line."""
 
 
 class CameraNode(Node):
 
     def __init__(self):
         super().__init__('camera_node')
-        self.declare_parameter('source', '0', ParameterDescriptor(
-            description='device index or path, video file, or image folder'))
-        self.declare_parameter('calibration_file', '', ParameterDescriptor(
-            description='camera_calibration YAML; empty = uncalibrated guess (fx = width)'))
-        self.declare_parameter('frame_id', 'camera_optical', ParameterDescriptor(
-            description='frame_id of image and camera info'))
-        self.declare_parameter('rate', 30.0, _fdesc(
-            "frame rate for folders and files [Hz]; 0 = the file's own rate", 0.0, 1000.0))
-        self.declare_parameter('width', 640, _idesc('requested device width [px]', 1, 10000))
-        self.declare_parameter('height', 480, _idesc('requested device height [px]', 1, 10000))
-        self.declare_parameter('fps', 30.0, _fdesc('requested device frame rate [Hz]',
-                                                   1.0, 1000.0))
-        self.declare_parameter('loop', True, ParameterDescriptor(
-            description='restart a file or folder at its end (else stop publishing)'))
-        self.declare_parameter('retry_period', 1.0, _fdesc(
-            'seconds between attempts to reopen a lost device [s]', 0.05, 60.0))
-        g = self.get_parameter
-        self.source_spec = str(g('source').value)
-        self.frame_id = str(g('frame_id').value)
-        self.loop = bool(g('loop').value)
-        self.retry_period = float(g('retry_period').value)
-        self.req = (int(g('width').value), int(g('height').value), float(g('fps').value))
-        calib_path = str(g('calibration_file').value)
-        self.calibration = load_calibration(calib_path) if calib_path else None
+        p = qnode.declare(self, params.CAMERA_NODE)
+        self.source_spec = str(p['source'])
+        self.frame_id = str(p['frame_id'])
+        self.loop = bool(p['loop'])
+        self.retry_period = float(p['retry_period'])
+        self.req = (int(p['width']), int(p['height']), float(p['fps']))
+        calib_path = str(p['calibration_file'])
+        try:
+            self.calibration = load_calibration(calib_path) if calib_path else None
+        except CalibrationError as e:      # a ValueError, which run() would call a parameter's
+            raise CameraError(str(e)) from e
         if self.calibration is None:
             self.get_logger().warning('no calibration_file: publishing an uncalibrated guess '
                                       '(fx = fy = width, principal point at the centre)')
         self.source = open_source(self.source_spec, *self.req)
-        rate = float(g('rate').value)
+        rate = float(p['rate'])
         if rate <= 0.0:
             rate = self.source.native_rate() or 30.0
         if self.source.is_device:
             rate = max(rate, 2.0 * self.req[2])   # poll faster than the device delivers
-        self.pub_img = self.create_publisher(Image, '/camera/image_raw', qos_profile_sensor_data)
+        self.pub_img = self.create_publisher(Image, '/camera/image_raw', qnode.SENSOR_DATA)
         self.pub_info = self.create_publisher(CameraInfo, '/camera/camera_info',
-                                              qos_profile_sensor_data)
+                                              qnode.SENSOR_DATA)
         self._info_cache = {}
-        self._warned = set()
+        self._warn_once = qnode.WarnOnce(self.get_logger())
         self.published = 0
         self.ended = False
         self.device_lost_since = None
@@ -83,11 +62,6 @@ class CameraNode(Node):
         self.timer = self.create_timer(1.0 / rate, self._tick)
         self.get_logger().info(f'camera_node: {self.source.describe()} at {rate:.1f} Hz, '
                                f'frame_id {self.frame_id}')
-
-    def _warn_once(self, key, text):
-        if key not in self._warned:
-            self._warned.add(key)
-            self.get_logger().warning(text)
 
     def _info_for(self, w, h):
         key = (w, h)
@@ -170,26 +144,11 @@ class CameraNode(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    code = 0
     try:
-        node = CameraNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except RCLError:
-        # SIGINT can land between executor steps: the context is then already shut down
-        if rclpy.ok():
-            raise
-    except (CalibrationError, SourceError) as e:
+        return qnode.run('camera_node', CameraNode, args)
+    except (CameraError, SourceError) as e:
         print(f'camera_node: {e}', file=sys.stderr)
-        code = 1
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+        return 1
 
 
 if __name__ == '__main__':

@@ -1,5 +1,10 @@
-"""The only module that knows both numpy and ROS messages (images, camera info, poses)."""
+"""The only module that knows both numpy and ROS messages (images, camera info, poses, status).
+
+Quaternions are w-first inside the core; messages carry x, y, z, w (quad_common.rotations
+to_xyzw / from_xyzw is the one place that swaps them).
+"""
 import numpy as np
+from quad_common.rotations import from_xyzw, to_xyzw
 
 from . import quaternion as quat
 from .camera_model import CameraModel
@@ -9,11 +14,11 @@ _SUPPORTED_DISTORTION = ('plumb_bob', 'rational_polynomial', '')
 
 def quat_msg_to_wxyz(q):
     """geometry_msgs/Quaternion (x, y, z, w) → core w-first array."""
-    return np.array([q.w, q.x, q.y, q.z], dtype=float)
+    return from_xyzw([q.x, q.y, q.z, q.w])
 
 
 def wxyz_to_quat_msg(q, msg):
-    msg.w, msg.x, msg.y, msg.z = (float(v) for v in q)
+    msg.x, msg.y, msg.z, msg.w = (float(v) for v in to_xyzw(q))
     return msg
 
 
@@ -22,12 +27,8 @@ def vector3_to_array(v):
     return np.array([v.x, v.y, v.z], dtype=float)
 
 
-def xyzw_to_wxyz(q):
-    return np.array([q[3], q[0], q[1], q[2]], dtype=float)
-
-
-def wxyz_to_xyzw(q):
-    return np.array([q[1], q[2], q[3], q[0]], dtype=float)
+xyzw_to_wxyz = from_xyzw
+wxyz_to_xyzw = to_xyzw
 
 
 def image_to_mono8(msg):
@@ -143,6 +144,25 @@ def points_to_cloud(points, msg):
 
 def cloud_to_points(msg):
     return np.frombuffer(bytes(msg.data), dtype=np.float32).reshape(-1, 3)
+
+
+def fill_status(res, msg, frames_dropped=0, frames_skipped=0, resets=0):
+    """FrameResult → quad_interfaces/VslamStatus (header, processing time and latency are the
+    caller's: they are the node's). `resets`: re-initialisations the node did on its own (a
+    new calibration), added to the filter's reset_count."""
+    msg.state = int(res.state)
+    msg.features_in_map = res.features_in_map
+    msg.features_predicted = res.features_predicted
+    msg.features_matched = res.features_matched
+    msg.features_added = res.features_added
+    msg.features_removed = res.features_removed
+    msg.mean_nis = float(res.mean_nis)
+    msg.frames_dropped = int(frames_dropped)
+    msg.frames_skipped = int(frames_skipped)
+    msg.reset_count = int(res.reset_count + resets)
+    msg.update_failures = int(res.update_failures)
+    msg.warp_failures = int(res.warp_failures)
+    return msg
 
 
 def rpy_deg(q_wxyz):

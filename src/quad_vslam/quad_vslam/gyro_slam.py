@@ -1,7 +1,9 @@
 """Gyro-aided, multi-rate V-SLAM with latency compensation and 1-point RANSAC.
 
 Options on top of the thesis's filter (`slam.Vslam`), which is reused for everything but the
-prediction, the search and the outlier handling:
+prediction (GyroVslam replaces `predict` and calls the thesis's `correct`), the search and the
+outlier handling (the RobustMatching policy, also usable with the thesis's prediction:
+RobustVslam):
 
 - Gyro-aided prediction (`gyro_motion`): between frames the camera attitude is propagated with
   the bias-corrected gyro at the IMU rate instead of the constant-velocity guess; the gyro
@@ -23,6 +25,7 @@ filter's q_body_cam. The accelerometer is not used.
 """
 from collections import deque
 from dataclasses import dataclass
+import time
 
 import numpy as np
 
@@ -31,22 +34,25 @@ from . import pyramid
 from . import quaternion as quat
 from . import ransac
 from . import slam
+from .params import GYRO_DEFAULTS as _D
 
 
 @dataclass
 class GyroConfig:
-    gyro_noise: float = 1.0e-3      # gyro white-noise density in the filter [rad/s/√Hz]
-    bias_walk: float = 1.0e-4       # gyro bias random walk [rad/s²/√Hz]
-    init_bias_std: float = 0.1      # initial gyro bias std per axis (MEMS: several °/s) [rad/s]
-    latency_compensation: bool = True   # apply frames at their capture time
-    imu_buffer_s: float = 1.0       # IMU history kept for late frames [s]
-    ransac: bool = True             # 1-point RANSAC on the matches
-    ransac_threshold_px: float = 1.5    # low-innovation inlier threshold [px]
+    """Options beyond the thesis; defaults, units and ranges of the node parameters:
+    params.GYRO (names there: gyro_bias_walk = bias_walk, gyro_init_bias_std = init_bias_std)."""
+    gyro_noise: float = _D['gyro_noise']
+    bias_walk: float = _D['bias_walk']
+    init_bias_std: float = _D['init_bias_std']
+    latency_compensation: bool = _D['latency_compensation']
+    imu_buffer_s: float = _D['imu_buffer_s']
+    ransac: bool = _D['ransac']
+    ransac_threshold_px: float = _D['ransac_threshold_px']
     ransac_max_hypotheses: int = 30     # [count]
     ransac_min_matches: int = 4     # fewer matches: plain update [count]
     ransac_min_consensus: float = 0.5   # smaller consensus (fraction of matches): plain update
-    coarse_to_fine: bool = True     # half-resolution search first for large ellipses
-    pyramid_min_half: float = 16.0  # search boxes larger than this go coarse-to-fine [px]
+    coarse_to_fine: bool = _D['coarse_to_fine']
+    pyramid_min_half: float = _D['pyramid_min_half']
     seed: int = 0                   # RANSAC sampling seed
 
 
@@ -60,39 +66,36 @@ class FastPose:
     p_map: np.ndarray               # base_link (camera) position in map [filter units]
 
 
-class RobustMatching:
-    """1-point RANSAC and coarse-to-fine search, for any filter built on slam.Vslam.
+class RobustMatching(slam.ThesisMatching):
+    """1-point RANSAC and coarse-to-fine search: the search and update policy of a slam.Vslam
+    (`slam.Vslam(camera, config, RobustMatching(gyro_config))`). RANSAC outliers count as
+    failed searches for the map management. With `ransac` and `coarse_to_fine` off it is the
+    thesis's policy."""
 
-    Needs `self.gcfg` (GyroConfig) and calls `_init_robust()` in the constructor;
-    `_finish_robust(res)` after the base feed_frame books RANSAC outliers as failed searches.
-    """
-
-    def _init_robust(self):
+    def __init__(self, gyro_config=None):
+        self.gcfg = gyro_config or GyroConfig()
         self.rng = np.random.default_rng(self.gcfg.seed)
         self.inlier_ratio = 0.5
         self.ransac_rejected = 0
         self.ransac_rescued = 0
         self.coarse_searches = 0
         self.ransac_no_consensus = 0
-        self._rejected = []
+        self.rejected = []          # this frame's matches rejected by RANSAC
 
-    def _finish_robust(self, res):
-        if self._rejected:
-            # RANSAC outliers count as failed searches for the map management
-            ids = {id(f) for f in self._rejected}
-            for f in self.feats:
-                if id(f) in ids:
-                    f.matches -= 1
-                    f.score += self.cfg.fail_score
-                    f.fails_in_row += 1
-            res.features_matched -= len(self._rejected)
-        self._rejected = []
+    def begin_frame(self, filt):
+        self.rejected = []
+
+    def end_frame(self, filt, res):
+        if self.rejected:
+            filt.count_as_failed(self.rejected)
+            res.features_matched -= len(self.rejected)
+        self.rejected = []
         return res
 
-    def _matcher(self, image):
+    def matcher(self, filt, image):
         if not self.gcfg.coarse_to_fine:
-            return super()._matcher(image)
-        c = self.cfg
+            return super().matcher(filt, image)
+        c = filt.cfg
         ps = pyramid.PyramidSearch(image, c.chi2_search, c.ncc_min, c.max_search_half,
                                    self.gcfg.pyramid_min_half, unique_margin=c.unique_margin)
 
@@ -103,20 +106,20 @@ class RobustMatching:
             return mt
         return match
 
-    def _update(self, feats, z, h, Hc, Hf):
+    def update(self, filt, feats, z, h, Hc, Hf):
         g = self.gcfg
         m = len(feats)
         if not g.ransac or m < g.ransac_min_matches:
-            return super()._update(feats, z, h, Hc, Hf)
-        n = self.x.size
+            return filt.ekf_update(feats, z, h, Hc, Hf)
+        n = filt.x.size
         H = np.zeros((2 * m, n))
         for j, f in enumerate(feats):
             H[2 * j:2 * j + 2, :7] = Hc[j, :, :7]
             H[2 * j:2 * j + 2, f.offset:f.offset + f.dim] = Hf[j]
         nu = (z - h).ravel()
-        PHt = self.P @ H.T
+        PHt = filt.P @ H.T
         S = H @ PHt
-        S[np.diag_indices_from(S)] += self.cfg.pixel_var
+        S[np.diag_indices_from(S)] += filt.cfg.pixel_var
         sel = ransac.select(nu, H, PHt, S, g.ransac_threshold_px, g.ransac_max_hypotheses,
                             self.rng)
         inl = sel.inliers
@@ -124,36 +127,39 @@ class RobustMatching:
         self.inlier_ratio = 0.9 * self.inlier_ratio + 0.1 * n_in / m
         if n_in < g.ransac_min_consensus * m:
             self.ransac_no_consensus += 1
-            return super()._update(feats, z, h, Hc, Hf)
+            return filt.ekf_update(feats, z, h, Hc, Hf)
         ii = np.flatnonzero(inl)
-        super()._update([feats[i] for i in ii], z[ii], h[ii], Hc[ii], [Hf[i] for i in ii])
+        filt.ekf_update([feats[i] for i in ii], z[ii], h[ii], Hc[ii], [Hf[i] for i in ii])
         # rescue: the high-innovation matches against the updated state, χ² gate
         rest = np.flatnonzero(~inl)
         if not len(rest):
             return
-        uv_all, valid, Hc_all, Hf_all = self._predict_all()
-        pos = {id(f): k for k, f in enumerate(self.feats)}
+        uv_all, valid, Hc_all, Hf_all = filt.predict_measurements()
+        pos = {id(f): k for k, f in enumerate(filt.feats)}
         fr = [feats[i] for i in rest]
         kk = [pos[id(f)] for f in fr]
         Hc_r = Hc_all[kk]
         Hf_r = [Hf_all[k] for k in kk]
-        S_r = self._innovation_cov(fr, Hc_r, Hf_r)
+        S_r = filt.innovation_cov(fr, Hc_r, Hf_r)
         nu_r = z[rest] - uv_all[kk]
         d2 = np.einsum('ki,kij,kj->k', nu_r, np.linalg.inv(S_r), nu_r)
-        good = valid[kk] & (d2 <= self.cfg.chi2_gate)
+        good = valid[kk] & (d2 <= filt.cfg.chi2_gate)
         for j, f in enumerate(fr):
             if not good[j]:
-                self._rejected.append(f)
+                self.rejected.append(f)
         self.ransac_rejected += int(np.count_nonzero(~good))
         gi = np.flatnonzero(good)
         if len(gi):
             self.ransac_rescued += len(gi)
-            super()._update([fr[i] for i in gi], z[rest][gi], uv_all[kk][gi], Hc_r[gi],
+            filt.ekf_update([fr[i] for i in gi], z[rest][gi], uv_all[kk][gi], Hc_r[gi],
                             [Hf_r[i] for i in gi])
 
 
-class GyroVslam(RobustMatching, slam.Vslam):
-    """`add_imu(t, gyro)` per IMU sample, `feed_frame(t_capture, image)` per frame."""
+class GyroVslam(slam.Vslam):
+    """`add_imu(t, gyro)` per IMU sample, `feed_frame(t_capture, image)` per frame.
+
+    The thesis filter with the gyro motion model in place of its `predict`, and the
+    RobustMatching policy (RANSAC / coarse-to-fine as gyro_config says)."""
 
     def __init__(self, camera, config=None, gyro_config=None):
         self.gcfg = gyro_config or GyroConfig()
@@ -161,10 +167,9 @@ class GyroVslam(RobustMatching, slam.Vslam):
         self.imu_w = deque()
         self.t_filter = None        # time of the full filter state [s]
         self._fast = None           # (t, x_c, P_cc) of the output state
-        self._bias_keep = None
+        self._bias_keep = None      # (b, P_bb) carried over a reset
         self.frames_late_dropped = 0
-        self._init_robust()
-        super().__init__(camera, config)
+        super().__init__(camera, config, RobustMatching(self.gcfg))
         self.R_cam_body = quat.to_rotation(self.q_body_cam).T
 
     # -- operations ------------------------------------------------------------------------
@@ -174,21 +179,25 @@ class GyroVslam(RobustMatching, slam.Vslam):
         Without q_map_body the attitude of the filter time is kept; a given q_map_body (e.g.
         the IMU attitude) is taken as the attitude at the newest IMU sample.
         """
-        if hasattr(self, 'x') and self.x.size >= gm.CAM_DIM and np.all(np.isfinite(self.x)) \
-                and np.all(np.isfinite(self.P[gm.B_SL, gm.B_SL])):
+        if np.all(np.isfinite(self.x)) and np.all(np.isfinite(self.P[gm.B_SL, gm.B_SL])):
             self._bias_keep = (self.x[gm.B_SL].copy(), self.P[gm.B_SL, gm.B_SL].copy())
         super().reset(q_map_body)
+        if q_map_body is not None and self.imu_t:
+            self.t_filter = self.imu_t[-1]
+        self._fast = None
+        if self.imu_t:
+            self._refresh_fast()
+
+    def _new_state(self, q_map_body):
+        """The thesis's fresh state, with the bias (the ω slots) kept from before the reset,
+        or at zero with the prior init_bias_std."""
+        super()._new_state(q_map_body)
         if self._bias_keep is not None:
             self.x[gm.B_SL] = self._bias_keep[0]
             self.P[gm.B_SL, gm.B_SL] = self._bias_keep[1]
         else:
             self.x[gm.B_SL] = 0.0
             self.P[gm.B_SL, gm.B_SL] = np.eye(3) * self.gcfg.init_bias_std ** 2
-        if q_map_body is not None and self.imu_t:
-            self.t_filter = self.imu_t[-1]
-        self._fast = None
-        if self.imu_t:
-            self._refresh_fast()
 
     def align(self, q_map_body):
         """Make the current (newest IMU time) base_link attitude equal q_map_body."""
@@ -252,11 +261,8 @@ class GyroVslam(RobustMatching, slam.Vslam):
         time with latency compensation); `fast_pose()` is the attitude at the newest IMU
         sample.
         """
-        if image.ndim != 2 or image.dtype != np.uint8:
-            raise ValueError('feed_frame needs a mono8 (2-D uint8) image')
-        if image.shape != (self.camera.height, self.camera.width):
-            raise ValueError(f'image size {image.shape[1]}x{image.shape[0]} does not match the '
-                             f'camera model {self.camera.width}x{self.camera.height}')
+        t0 = time.perf_counter()
+        self.check_image(image)
         t_apply = float(t)
         if not self.gcfg.latency_compensation and self.imu_t:
             t_apply = max(t_apply, self.imu_t[-1])
@@ -267,17 +273,19 @@ class GyroVslam(RobustMatching, slam.Vslam):
                 self.frames_late_dropped += 1
                 raise ValueError(f'frame time {t_apply} is not after the filter time '
                                  f'{self.t_filter}')
-        if self.t_filter is not None:
-            segs = self._segments(self.t_filter, t_apply)
-            gm.predict(self.x, self.P, segs, self.cfg.sigma_a, self.gcfg.gyro_noise,
-                       self.gcfg.bias_walk, self.cfg.noise_dt_ref)
-        self.t_prev = None               # the base class must not predict again
-        self._rejected = []
-        res = self._finish_robust(super().feed_frame(t_apply, image, debug))
-        self.t_prev = t_apply
+        self.predict(t_apply)
+        res = self.correct(t_apply, image, debug)
         self.t_filter = t_apply
         self._refresh_fast()
+        res.processing_time_ms = (time.perf_counter() - t0) * 1e3
         return res
+
+    def predict(self, t):
+        """Gyro-driven prediction from the filter time to t through the buffered samples."""
+        if self.t_filter is not None:
+            segs = self._segments(self.t_filter, t)
+            gm.predict(self.x, self.P, segs, self.cfg.sigma_a, self.gcfg.gyro_noise,
+                       self.gcfg.bias_walk, self.cfg.noise_dt_ref)
 
     # -- internals -------------------------------------------------------------------------
     def _attitude_of(self, xc):
@@ -302,14 +310,9 @@ class GyroVslam(RobustMatching, slam.Vslam):
         self._fast = (t if t is not None else 0.0, xc, Pcc)
 
 
-class RobustVslam(RobustMatching, slam.Vslam):
+class RobustVslam(slam.Vslam):
     """The thesis filter (constant velocity) with 1-point RANSAC and coarse-to-fine search."""
 
     def __init__(self, camera, config=None, gyro_config=None):
         self.gcfg = gyro_config or GyroConfig()
-        self._init_robust()
-        super().__init__(camera, config)
-
-    def feed_frame(self, t, image, debug=False):
-        self._rejected = []
-        return self._finish_robust(super().feed_frame(t, image, debug))
+        super().__init__(camera, config, RobustMatching(self.gcfg))

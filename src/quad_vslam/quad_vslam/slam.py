@@ -9,7 +9,11 @@ Frames:
   zero yaw without an IMU; the IMU attitude after `align`).
 
 Loop per frame (thesis): predict → active search → EKF update with the matched features →
-map management → add features when too few are visible.
+map management → add features when too few are visible. `feed_frame` = `predict` (constant
+velocity) + `correct` (everything after the prediction); a variant with another motion model
+(gyro_slam.GyroVslam) predicts its own way and calls `correct`. The search and the update are
+a `ThesisMatching` policy object, which variants replace (gyro_slam.RobustMatching: 1-point
+RANSAC, coarse-to-fine search).
 """
 from dataclasses import dataclass, field
 import time
@@ -22,6 +26,7 @@ from . import matching
 from . import measurement as meas
 from . import motion_model as mm
 from . import quaternion as quat
+from .params import FILTER_DEFAULTS as _D
 
 INITIALIZING = 0
 TRACKING = 1
@@ -34,37 +39,39 @@ Q_BODY_CAM_FORWARD = quat.from_rotation(R_BODY_CAM_FORWARD)
 
 @dataclass
 class VslamConfig:
-    max_features: int = 15          # features in the state at most [count]
-    min_visible: int = 5            # add features when fewer are predicted visible [count]
-    max_new_per_frame: int = 4      # features initialised per frame at most [count]
-    rho0: float = 0.1               # initial inverse depth [1/unit]
-    rho_var: float = 0.5            # initial inverse-depth variance σ_ρ² [1/unit²]
-    pixel_var: float = 0.25         # measurement noise R [px²]
-    sigma_a: float = 1.0            # linear acceleration noise [unit/s²]
-    sigma_alpha: float = 12.0       # angular acceleration noise [rad/s²]
-    noise_dt_ref: float = 1.0 / 30.0  # σ's hold at this Δt; 0 = thesis per-frame form [s]
-    init_v_std: float = 0.05        # initial velocity std [unit/s]
-    init_w_std: float = 0.05        # initial angular rate std [rad/s]
+    """The filter's options; defaults, units and ranges: params.FILTER (the node's
+    parameters of the same names)."""
+    max_features: int = _D['max_features']
+    min_visible: int = _D['min_visible']
+    max_new_per_frame: int = _D['max_new_per_frame']
+    rho0: float = _D['rho0']
+    rho_var: float = _D['rho_var']
+    pixel_var: float = _D['pixel_var']
+    sigma_a: float = _D['sigma_a']
+    sigma_alpha: float = _D['sigma_alpha']
+    noise_dt_ref: float = _D['noise_dt_ref']
+    init_v_std: float = _D['init_v_std']
+    init_w_std: float = _D['init_w_std']
     init_pose_var: float = 1e-12    # initial variance of r and q ("tiny") [unit², -]
-    patch_half: int = 10            # patch half size → 21×21 patches [px]
-    patch_warp: bool = True         # warp the patch by the predicted camera rotation
-    ncc_min: float = 0.80           # accept NCC peaks at or above [-]
-    unique_margin: float = 0.1      # reject a match with a second peak this close; 0 = off [-]
-    distinct_radius: float = 30.0   # new features need no repeat this near; 0 = off [px]
-    chi2_search: float = 5.991      # search ellipse, 2 dof 95 % [-]
-    chi2_gate: float = 9.21         # innovation gate, 2 dof 99 % [-]
-    max_search_half: float = 50.0   # search box half size limit [px]
-    fail_score: float = 10.0        # score added when predicted visible and not found [-]
-    delete_attempts: int = 10       # search attempts before the match-ratio test [count]
-    delete_ratio: float = 0.5       # delete when matched / attempts falls below [-]
-    delete_consecutive: int = 6     # delete after this many failed searches in a row [count]
-    min_feature_distance: float = 25.0  # new features this far from predictions [px]
-    detect_quality: float = 0.02    # goodFeaturesToTrack quality level [-]
-    cartesian_conversion: bool = False  # convert to XYZ when the linearity index is small
-    linearity_threshold: float = 0.1    # Civera's L_d threshold [-]
-    lost_frames: int = 8            # frames with nothing matched before LOST [count]
-    nis_lost: float = 40.0          # mean NIS above this ... [-]
-    nis_lost_frames: int = 4        # ... for this many frames in a row → LOST [count]
+    patch_half: int = _D['patch_half']
+    patch_warp: bool = _D['patch_warp']
+    ncc_min: float = _D['ncc_min']
+    unique_margin: float = _D['unique_margin']
+    distinct_radius: float = _D['distinct_radius']
+    chi2_search: float = _D['chi2_search']
+    chi2_gate: float = _D['chi2_gate']
+    max_search_half: float = _D['max_search_half']
+    fail_score: float = _D['fail_score']
+    delete_attempts: int = _D['delete_attempts']
+    delete_ratio: float = _D['delete_ratio']
+    delete_consecutive: int = _D['delete_consecutive']
+    min_feature_distance: float = _D['min_feature_distance']
+    detect_quality: float = _D['detect_quality']
+    cartesian_conversion: bool = _D['cartesian_conversion']
+    linearity_threshold: float = _D['linearity_threshold']
+    lost_frames: int = _D['lost_frames']
+    nis_lost: float = _D['nis_lost']
+    nis_lost_frames: int = _D['nis_lost_frames']
     # camera mounting: rotation of camera_optical in base_link, w-first [-]
     q_body_cam: np.ndarray = field(default_factory=lambda: Q_BODY_CAM_FORWARD.copy())
 
@@ -113,30 +120,86 @@ class FrameResult:
     mean_nis: float = 0.0
     processing_time_ms: float = 0.0   # wall time inside feed_frame [ms]
     reset_count: int = 0
+    update_failures: int = 0    # EKF updates skipped (S not positive definite), in total
+    warp_failures: int = 0      # patch warps failed (unwarped patch searched), in total
     debug: FrameDebug = None
 
 
-class Vslam:
-    """The filter. `feed_frame(t, image)` per image; `align`, `reset` as operations."""
+@dataclass
+class SearchResult:
+    """The active search of one frame: the K features predicted visible and what was found."""
+    feats: list                 # the features (K)
+    uv_pred: np.ndarray         # predicted pixels (K×2) [px]
+    S: np.ndarray               # innovation covariances (K×2×2) [px²]
+    H_cam: np.ndarray           # measurement Jacobians w.r.t. the camera state (K×2×13)
+    H_feat: list                # measurement Jacobians w.r.t. each feature (K of 2×dim)
+    matched: np.ndarray         # found and inside the innovation gate (K,) [bool]
+    uv_meas: np.ndarray         # measured pixels (K×2), NaN when not matched [px]
+    nis: np.ndarray             # normalised innovation squared, 0 when not matched (K,) [-]
 
-    def __init__(self, camera, config=None):
+    @staticmethod
+    def empty():
+        z = np.zeros((0, 2))
+        return SearchResult([], z, np.zeros((0, 2, 2)), np.zeros((0, 2, 13)), [],
+                            np.zeros(0, bool), z, np.zeros(0))
+
+
+class ThesisMatching:
+    """The thesis's search and update: NCC peak in the χ² ellipse, every gated match to the EKF.
+
+    The filter calls, per frame, `begin_frame`, `matcher` (the search function), `update`
+    (with the gated matches) and `end_frame` (with the FrameResult, which it returns);
+    gyro_slam.RobustMatching replaces them (RANSAC, coarse-to-fine search).
+    """
+
+    def begin_frame(self, filt):
+        pass
+
+    def matcher(self, filt, image):
+        """match(template, uv, S) -> matching.Match or None, for this frame."""
+        c = filt.cfg
+        return lambda template, uv, S: matching.search(image, template, uv, S, c.chi2_search,
+                                                       c.ncc_min, c.max_search_half,
+                                                       c.unique_margin)
+
+    def update(self, filt, feats, z, h, Hc, Hf):
+        filt.ekf_update(feats, z, h, Hc, Hf)
+
+    def end_frame(self, filt, res):
+        return res
+
+
+class Vslam:
+    """The filter. `feed_frame(t, image)` per image; `align`, `reset` as operations.
+
+    policy: the search and update of each frame (default ThesisMatching()).
+    """
+
+    def __init__(self, camera, config=None, policy=None):
         self.cfg = config or VslamConfig()
         self.camera = camera
+        self.policy = policy or ThesisMatching()
         self.q_body_cam = quat.normalize(self.cfg.q_body_cam)
         self.q_map_body0 = quat.IDENTITY.copy()
         self.reset_count = -1
+        self.update_failures = 0     # EKF updates skipped: S not positive definite [count]
+        self.warp_failures = 0       # patch warps failed: searched unwarped [count]
         self._next_fid = 0
         self._cell_turn = 0          # round-robin over the detection grid's cells
-        self.reset(quat.IDENTITY)
+        self._new_state(quat.IDENTITY)
 
     # -- operations ------------------------------------------------------------------------
     def reset(self, q_map_body=None):
         """Clean re-initialisation; the attitude is kept (or set from q_map_body, e.g. IMU)."""
         if q_map_body is None:
             try:
-                q_map_body = self.attitude() if hasattr(self, 'x') else quat.IDENTITY
+                q_map_body = self.attitude()
             except ValueError:       # corrupted state: fall back to the last good attitude
                 q_map_body = self.last_good_q
+        self._new_state(q_map_body)
+
+    def _new_state(self, q_map_body):
+        """A fresh state at the attitude q_map_body: no features, tiny pose covariance."""
         q_map_body = quat.normalize(q_map_body)
         self.last_good_q = q_map_body.copy()
         self.q_map_W = quat.mul(q_map_body, self.q_body_cam)
@@ -205,22 +268,41 @@ class Vslam:
     def feed_frame(self, t, image, debug=False):
         """Process one mono8 image taken at time t [s]; returns a FrameResult."""
         t0 = time.perf_counter()
+        self.check_image(image)
+        if self.t_prev is not None and not t > self.t_prev:
+            raise ValueError(f'frame time {t} is not after the previous one {self.t_prev}')
+        self.predict(t)
+        res = self.correct(t, image, debug)
+        self.t_prev = t              # also after a re-initialisation (LOST) inside correct
+        res.processing_time_ms = (time.perf_counter() - t0) * 1e3
+        return res
+
+    def check_image(self, image):
+        """ValueError unless image is a mono8 array of the camera model's size."""
         if image.ndim != 2 or image.dtype != np.uint8:
             raise ValueError('feed_frame needs a mono8 (2-D uint8) image')
         if image.shape != (self.camera.height, self.camera.width):
             raise ValueError(f'image size {image.shape[1]}x{image.shape[0]} does not match the '
                              f'camera model {self.camera.width}x{self.camera.height}')
-        if self.t_prev is not None and not t > self.t_prev:
-            raise ValueError(f'frame time {t} is not after the previous one {self.t_prev}')
+
+    def predict(self, t):
+        """Constant-velocity prediction (eq. 4.10–4.16) from the previous frame's time to t."""
         c = self.cfg
-        res = FrameResult(t, self.status, None, None, None)
         if self.t_prev is not None:
             mm.predict(self.x, self.P, t - self.t_prev, c.sigma_a, c.sigma_alpha,
                        c.noise_dt_ref)
         self.t_prev = t
 
+    def correct(self, t, image, debug=False):
+        """Everything after the prediction to time t: search, update, map management,
+        divergence check, new features. Returns the FrameResult (no processing time)."""
+        c = self.cfg
+        res = FrameResult(t, self.status, None, None, None)
+        self.policy.begin_frame(self)
+
         # -- predict measurements and search ------------------------------------------------
-        vis, uvp, S, Hc, Hf, ok, uvm, nis = self._search(image)
+        sr = self._search(image)
+        vis, uvp, ok = sr.feats, sr.uv_pred, sr.matched
         n_vis = len(vis)
         n_match = int(np.count_nonzero(ok))
         res.features_predicted = n_vis
@@ -230,9 +312,10 @@ class Vslam:
         elif n_vis:
             self.search_fail_frames += 1
         if n_match:
-            res.mean_nis = float(np.mean(nis[ok]))
-            self._update([vis[i] for i in np.flatnonzero(ok)], uvm[ok], uvp[ok], Hc[ok],
-                         [Hf[i] for i in np.flatnonzero(ok)])
+            res.mean_nis = float(np.mean(sr.nis[ok]))
+            ii = np.flatnonzero(ok)
+            self.policy.update(self, [vis[i] for i in ii], sr.uv_meas[ok], uvp[ok],
+                               sr.H_cam[ok], [sr.H_feat[i] for i in ii])
 
         # -- map management ----------------------------------------------------------------
         removed = 0
@@ -260,7 +343,6 @@ class Vslam:
             self.lost_reason = lost_reason
             removed += len(self.feats)
             self.reset()
-            self.t_prev = t
             n_vis = 0
         elif n_match:
             self.status = TRACKING
@@ -287,14 +369,25 @@ class Vslam:
         res.p_map = self.position()
         res.cov6 = self.pose_covariance()
         res.reset_count = self.reset_count
+        res.update_failures = self.update_failures
+        res.warp_failures = self.warp_failures
         if debug:
-            res.debug = FrameDebug(np.array([f.fid for f in vis], dtype=int), uvp, S, ok, uvm,
-                                   uv_new)
-        res.processing_time_ms = (time.perf_counter() - t0) * 1e3
-        return res
+            res.debug = FrameDebug(np.array([f.fid for f in vis], dtype=int), uvp, sr.S, ok,
+                                   sr.uv_meas, uv_new)
+        return self.policy.end_frame(self, res)
+
+    def count_as_failed(self, feats):
+        """Book matches of this frame rejected after the update (e.g. RANSAC outliers) as
+        failed searches for the map management (of those features still in the map)."""
+        ids = {id(f) for f in feats}
+        for f in self.feats:
+            if id(f) in ids:
+                f.matches -= 1
+                f.score += self.cfg.fail_score
+                f.fails_in_row += 1
 
     # -- internals -------------------------------------------------------------------------
-    def _predict_all(self):
+    def predict_measurements(self):
         """Predictions for every feature: uv (N×2), valid, H_cam (N×2×13), list of H_feat."""
         r = self.x[0:3]
         q = self.x[3:7]
@@ -318,7 +411,7 @@ class Vslam:
                 Hf[i] = pr.H_feat[j]
         return uv, valid, Hc, Hf
 
-    def _innovation_cov(self, feats, Hc, Hf):
+    def innovation_cov(self, feats, Hc, Hf):
         """S_i = H_i P H_iᵀ + R for each feature (K×2×2), using only the non-zero blocks."""
         k = len(feats)
         S = np.empty((k, 2, 2))
@@ -348,25 +441,19 @@ class Vslam:
             A = np.column_stack([uv[j, 1] - uv[j, 0], uv[j, 2] - uv[j, 0]]) / 2.0
             if np.all(np.isfinite(A)) and np.abs(A - np.eye(2)).max() > 0.04:
                 w = matching.warp_patch(f.big, A, c.patch_half)
+                if w is None:
+                    self.warp_failures += 1
                 out.append(f.patch if w is None else w)
             else:
                 out.append(f.patch)
         return out
 
-    def _matcher(self, image):
-        """The active search of one frame: match(template, uv, S) -> Match or None."""
-        c = self.cfg
-        return lambda template, uv, S: matching.search(image, template, uv, S, c.chi2_search,
-                                                       c.ncc_min, c.max_search_half,
-                                                       c.unique_margin)
-
     def _search(self, image):
+        """Active search of every feature predicted visible, matches gated (SearchResult)."""
         c = self.cfg
         if not self.feats:
-            z = np.zeros((0, 2))
-            return [], z, np.zeros((0, 2, 2)), np.zeros((0, 2, 13)), [], np.zeros(0, bool), \
-                z, np.zeros(0)
-        uv, valid, Hc, Hf = self._predict_all()
+            return SearchResult.empty()
+        uv, valid, Hc, Hf = self.predict_measurements()
         # keep a patch-half margin so the template fits
         m = c.patch_half
         valid &= ((uv[:, 0] >= m) & (uv[:, 0] <= self.camera.width - 1 - m)
@@ -377,14 +464,14 @@ class Vslam:
         Hc = Hc[idx]
         Hf = [Hf[i] for i in idx]
         k = len(vis)
-        S = self._innovation_cov(vis, Hc, Hf) if k else np.zeros((0, 2, 2))
+        S = self.innovation_cov(vis, Hc, Hf) if k else np.zeros((0, 2, 2))
         ok = np.zeros(k, dtype=bool)
         uvm = np.full((k, 2), np.nan)
         nis = np.zeros(k)
         if k:
             templates = self._templates(vis)
             Sinv = np.linalg.inv(S)
-            match = self._matcher(image)
+            match = self.policy.matcher(self, image)
             for j in range(k):
                 mt = match(templates[j], uvp[j], S[j])
                 if mt is None:
@@ -395,10 +482,13 @@ class Vslam:
                     ok[j] = True
                     uvm[j] = mt.uv
                     nis[j] = d2
-        return vis, uvp, S, Hc, Hf, ok, uvm, nis
+        return SearchResult(vis, uvp, S, Hc, Hf, ok, uvm, nis)
 
-    def _update(self, feats, z, h, Hc, Hf):
-        """EKF update (eq. 4.1–4.6) with the matched features, Joseph form (expanded)."""
+    def ekf_update(self, feats, z, h, Hc, Hf):
+        """EKF update (eq. 4.1–4.6) with the matched features, Joseph form (expanded).
+
+        Returns False (state untouched, counted in update_failures) when the innovation
+        covariance is not positive definite."""
         n = self.x.size
         m = len(feats)
         H = np.zeros((2 * m, n))
@@ -413,7 +503,8 @@ class Vslam:
         try:
             L = np.linalg.cholesky(S)
         except np.linalg.LinAlgError:
-            return
+            self.update_failures += 1
+            return False
         # K = P Hᵀ S⁻¹ via the Cholesky factor
         Kt = np.linalg.solve(L.T, np.linalg.solve(L, PHt.T))
         K = Kt.T
@@ -428,6 +519,7 @@ class Vslam:
         P += P.T
         P *= 0.5
         self._normalize_quaternion()
+        return True
 
     def _normalize_quaternion(self):
         q = self.x[3:7]

@@ -13,11 +13,10 @@ from dataclasses import dataclass
 import math
 
 import numpy as np
-
+from quad_common.rotations import to_rotation
 from quad_sim.camera import CameraParams
 from quad_sim.params import load_vehicle
 from quad_sim.pilot import Scenario
-from quad_sim.rotations import quat_to_rot
 from quad_sim.simulator import SimConfig, Simulator
 
 
@@ -31,12 +30,12 @@ class Sequence:
     imu_t: np.ndarray           # [s]
     gyro: np.ndarray            # (N, 3) body [rad/s]
     accel: np.ndarray           # (N, 3) body [m/s^2]
-    truth_q: np.ndarray         # (N, 4) x y z w at imu_t
+    truth_q: np.ndarray         # (N, 4) w x y z at imu_t
     truth_w: np.ndarray         # (N, 3) true body rate [rad/s]
     gyro_bias: np.ndarray       # (N, 3) true gyro bias, body [rad/s]
 
     def truth_at(self, t):
-        """Ground-truth x y z w at the IMU sample nearest to t."""
+        """Ground-truth w x y z at the IMU sample nearest to t."""
         k = int(np.clip(np.searchsorted(self.imu_t, t - 1e-9), 0, len(self.imu_t) - 1))
         if k > 0 and abs(self.imu_t[k - 1] - t) < abs(self.imu_t[k] - t):
             k -= 1
@@ -60,7 +59,7 @@ def make_sequence(name, hand, duration, accel='rig', seed=1, camera_rate=60.0,
             _, q, _, w = sim.ground_truth()
             gb.append(np.array(sim.imu.gyro_bias))
             if accel == 'thrust':
-                r = quat_to_rot(q)
+                r = to_rotation(q)
                 g, a = sim.imu.sample(w, np.array([0.0, 0.0, veh.g / max(0.2, r[2, 2])]))
             else:
                 g, a = sim.imu_sample()
@@ -104,14 +103,6 @@ def camera_model(seq):
     from quad_vslam.camera_model import CameraModel
     i = seq.info
     return CameraModel.from_camera_info(i['width'], i['height'], i['k'], i['d'])
-
-
-def wxyz(q_xyzw):
-    return np.array([q_xyzw[3], q_xyzw[0], q_xyzw[1], q_xyzw[2]])
-
-
-def xyzw(q_wxyz):
-    return np.array([q_wxyz[1], q_wxyz[2], q_wxyz[3], q_wxyz[0]])
 
 
 def rad(deg):

@@ -127,3 +127,16 @@ def test_frame_sources(tmp_path):
     with pytest.raises(SourceError):
         to_mono8(np.zeros((2, 2), np.float32))
     assert to_mono8(np.full((2, 2), 0x1234, np.uint16))[0, 0] == 0x12
+
+
+def test_status_carries_the_failure_counters():
+    from quad_interfaces.msg import VslamStatus
+    from quad_vslam import slam
+    res = slam.FrameResult(1.5, slam.TRACKING, quat.IDENTITY, np.zeros(3), np.eye(6),
+                           features_in_map=12, features_matched=9, mean_nis=1.25,
+                           reset_count=2, update_failures=3, warp_failures=7)
+    st = conv.fill_status(res, VslamStatus(), frames_dropped=4, frames_skipped=5, resets=1)
+    assert (st.state, st.features_in_map, st.features_matched) == (VslamStatus.TRACKING, 12, 9)
+    assert st.mean_nis == 1.25 and st.frames_dropped == 4 and st.frames_skipped == 5
+    assert st.reset_count == 3              # the filter's resets + the node's own
+    assert (st.update_failures, st.warp_failures) == (3, 7)

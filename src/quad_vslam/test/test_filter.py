@@ -225,7 +225,7 @@ def test_quad_sim_gimbal_accuracy():
     rate = 30.0
     for k in range(int(5.0 * rate)):
         t = k / rate
-        poses = [cam.camera_pose((0.0, 0.0, 1.2), np.roll(q_body(t + s), -1))
+        poses = [cam.camera_pose((0.0, 0.0, 1.2), q_body(t + s))      # w-first
                  for s in (-0.004, 0.0, 0.004)]
         img = cam.render(poses)
         q_true = q_body(t)
@@ -240,3 +240,37 @@ def test_quad_sim_gimbal_accuracy():
     rms = np.sqrt(np.mean(np.asarray(errs) ** 2, axis=0))
     assert np.all(rms <= [0.3, 0.3, 0.5]), rms
     assert np.mean(nees) < 8.0
+
+
+def test_failed_updates_and_warps_are_counted(monkeypatch):
+    """The silent paths: an innovation covariance that is not positive definite skips the
+    update (state untouched) and a failed patch warp falls back to the unwarped patch; both
+    are counted and reported in every FrameResult (→ /vslam/status)."""
+    cam = CameraModel(320, 240, 250.0, 250.0, 159.5, 119.5, [-0.15, 0.03, 0, 0, 0])
+    scene = BoxScene(cam)
+    v = slam.Vslam(cam)
+    v.align(gimbal_attitude(0.0))
+
+    def frame(k):
+        R_wc, C = camera_pose(gimbal_attitude(k / 30.0))
+        return v.feed_frame(k / 30.0, scene.render(R_wc, C, 2.0))
+    for k in range(10):
+        res = frame(k)
+    assert res.state == slam.TRACKING and res.update_failures == 0
+    # forced: S = H P Hᵀ + R negative definite
+    uv, valid, Hc, Hf = v.predict_measurements()
+    feats = v.feats[:3]
+    x0, P0 = v.x.copy(), v.P.copy()
+    v.P = -1e6 * np.eye(v.x.size)
+    assert v.ekf_update(feats, uv[:3] + 1.0, uv[:3], Hc[:3], Hf[:3]) is False
+    assert v.update_failures == 1 and np.array_equal(v.x, x0)
+    v.P = P0
+    # forced: every warp fails (as for a singular local affine map)
+    monkeypatch.setattr(slam.matching, 'warp_patch', lambda big, A, half: None)
+    n_warp = 0
+    for k in range(10, 40):
+        res = frame(k)
+        n_warp = res.warp_failures
+        assert res.update_failures == 1
+    assert n_warp > 0 and n_warp == v.warp_failures
+    assert res.state == slam.TRACKING            # searched with the unwarped patches

@@ -6,10 +6,10 @@ import pytest
 from quad_sim.evaluation import metrics
 from quad_vslam import gyro_slam
 from quad_vslam import quaternion as quat
-from quad_vslam import ransac
 from quad_vslam import slam
 
-import sim_sequence as ss  # noqa: I100
+from outliers import OutlierInjector  # noqa: I100
+import sim_sequence as ss
 
 
 @pytest.fixture(scope='module')
@@ -29,25 +29,27 @@ def _events(seq, delay):
     return [(e[2], e[3]) for e in sorted(ev)]
 
 
-def _rms_rp(t, q_xyzw, seq, t_min=1.0):
-    _, e = metrics.attitude_errors(metrics.Series(t, q_xyzw),
+def _rms_rp(t, q_wxyz, seq, t_min=1.0):
+    _, e = metrics.attitude_errors(metrics.Series(t, q_wxyz),
                                    metrics.Series(seq.imu_t, seq.truth_q), t_min=t_min)
     st = metrics.axis_stats(e)
     return max(st['roll']['rms_deg'], st['pitch']['rms_deg'])
 
 
 def _run_gyro(seq, delay=0.0, allow_lost=False, **kw):
+    """The gyro-aided filter with RANSAC and coarse-to-fine search unless kw says otherwise."""
     v = gyro_slam.GyroVslam(ss.camera_model(seq), slam.VslamConfig(),
-                            gyro_slam.GyroConfig(**kw))
+                            gyro_slam.GyroConfig(**{'ransac': True, 'coarse_to_fine': True,
+                                                    **kw}))
     pub_t, pub_q = [], []
     for kind, k in _events(seq, delay):
         if kind == 'imu':
             fp = v.add_imu(seq.imu_t[k], seq.gyro[k])
             if k == 0:
-                v.align(ss.wxyz(seq.truth_q[0]))
+                v.align(seq.truth_q[0])
                 fp = v.fast_pose()
             pub_t.append(fp.t)
-            pub_q.append(ss.xyzw(fp.q_map_body))
+            pub_q.append(fp.q_map_body)
         else:
             res = v.feed_frame(seq.frame_t[k], seq.frames[k])
             assert allow_lost or res.state != slam.LOST
@@ -73,8 +75,8 @@ def test_gyro_aided_tracks_aggressive_motion_and_compensates_delay(aggressive):
     assert rms_u > 2.0 * rms_c
     # the thesis filter's constant-velocity guess cannot follow 300 deg/s with 60 Hz frames
     th = slam.Vslam(ss.camera_model(aggressive))
-    th.align(ss.wxyz(aggressive.truth_at(aggressive.frame_t[0])))
-    qs = [ss.xyzw(th.feed_frame(t, img).q_map_body)
+    th.align(aggressive.truth_at(aggressive.frame_t[0]))
+    qs = [th.feed_frame(t, img).q_map_body
           for t, img in zip(aggressive.frame_t, aggressive.frames)]
     assert _rms_rp(aggressive.frame_t, qs, aggressive) > 2.0 * rms0
 
@@ -89,19 +91,19 @@ def test_gyro_bias_is_estimated(gimbal):
 
 def test_one_point_ransac_rejects_injected_outliers(gimbal):
     def run(robust):
-        cfg = gyro_slam.GyroConfig(coarse_to_fine=False)
+        cfg = gyro_slam.GyroConfig(ransac=True, coarse_to_fine=False)
         v = (gyro_slam.RobustVslam(ss.camera_model(gimbal), slam.VslamConfig(), cfg) if robust
              else slam.Vslam(ss.camera_model(gimbal)))
-        inj = ransac.OutlierInjector(v, 0.2, seed=7)
-        v.align(ss.wxyz(gimbal.truth_at(gimbal.frame_t[0])))
-        qs = [ss.xyzw(v.feed_frame(t, img).q_map_body)
+        inj = OutlierInjector(v, 0.2, seed=7)
+        v.align(gimbal.truth_at(gimbal.frame_t[0]))
+        qs = [v.feed_frame(t, img).q_map_body
               for t, img in zip(gimbal.frame_t, gimbal.frames)]
         return v, inj, _rms_rp(gimbal.frame_t, qs, gimbal)
     v0, inj0, rms_plain = run(False)
     v1, inj1, rms_ransac = run(True)
     assert inj1.passed > 50                          # outliers the gate let through
-    assert v1.ransac_rejected >= 0.8 * inj1.passed
-    assert v1.ransac_rejected <= 1.2 * inj1.passed   # and few good matches lost
+    assert v1.policy.ransac_rejected >= 0.8 * inj1.passed
+    assert v1.policy.ransac_rejected <= 1.2 * inj1.passed   # and few good matches lost
     assert rms_ransac < 0.1
     assert rms_ransac < rms_plain
 

@@ -14,14 +14,15 @@ that frame in the motion-capture world (z up: taken as the contract's ENU `map`)
 FLU `base_link` is the IMU frame rotated by a fixed R_flu_imu (v_flu = R_flu_imu v_imu):
 gyro/accel are rotated by it, the truth attitude becomes R_map_base = R_world_imu R_flu_imuᵀ,
 and cam0's mounting in base_link is R_flu_cam = R_flu_imu R_imu_cam (R_imu_cam from T_BS).
-Stamps stay integer nanoseconds of the dataset's clock throughout.
+Stamps stay integer nanoseconds of the dataset's clock throughout. Quaternions are w, x, y, z
+(quad_common.rotations) once read: the ASL csv stores them so, a TUM file as qx qy qz qw.
 """
 from dataclasses import dataclass
 import decimal
 import pathlib
 
 import numpy as np
-from scipy.spatial.transform import Rotation
+from quad_common import rotations as rot
 import yaml
 
 from .common import BagError
@@ -84,7 +85,7 @@ class ImuData:
 class Truth:
     ns: np.ndarray       # (N,) int64
     p: np.ndarray        # (N, 3) m, position in the world
-    q: np.ndarray        # (N, 4) x y z w, attitude of the IMU (body) frame in the world
+    q: np.ndarray        # (N, 4) w x y z, attitude of the IMU (body) frame in the world
     path: pathlib.Path = None
     fmt: str = ''
 
@@ -172,13 +173,13 @@ def read_truth(path):
         rows = _rows(path, ',', 8, 'ns, p xyz, q w x y z')
         ns = np.array([_int_ns(f[0], path, n) for n, f in rows], np.int64)
         vals = np.array([_floats(f[1:8], path, n) for n, f in rows])
-        p, q = vals[:, 0:3], vals[:, [4, 5, 6, 3]]      # w x y z -> x y z w
+        p, q = vals[:, 0:3], vals[:, 3:7]                # q w x y z, as stored
         fmt = 'asl'
     else:
         rows = _rows(path, None, 8, 't[s] x y z qx qy qz qw')
         ns = np.array([_seconds_to_ns(f[0], path, n) for n, f in rows], np.int64)
         vals = np.array([_floats(f[1:8], path, n) for n, f in rows])
-        p, q = vals[:, 0:3], vals[:, 3:7]
+        p, q = vals[:, 0:3], vals[:, [6, 3, 4, 5]]     # TUM qx qy qz qw -> w x y z
         fmt = 'tum'
     _check_increasing(ns, rows, path)
     norm = np.linalg.norm(q, axis=1)
@@ -334,11 +335,9 @@ def rotate_vectors(R, v):
 
 
 def truth_to_base(q_world_imu, R_flu_imu):
-    """Attitude x y z w of base_link (FLU) in map: R_world_imu R_flu_imuᵀ."""
-    r = Rotation.from_quat(q_world_imu) * Rotation.from_matrix(np.asarray(R_flu_imu).T)
-    q = r.as_quat()
-    q[q[:, 3] < 0] *= -1.0
-    return q
+    """Attitude (N, 4) w x y z (w >= 0) of base_link (FLU) in map: R_world_imu R_flu_imuᵀ."""
+    q_imu_flu = rot.from_rotation(np.asarray(R_flu_imu, float).T)
+    return np.array([rot.canonical(rot.mul(q, q_imu_flu)) for q in np.asarray(q_world_imu)])
 
 
 def body_twist(ns, p, q):
@@ -354,9 +353,10 @@ def body_twist(ns, p, q):
     i = np.clip(np.arange(n) - 1, 0, n - 1)
     j = np.clip(np.arange(n) + 1, 0, n - 1)
     dt = (t[j] - t[i])[:, None]
-    r = Rotation.from_quat(q)
-    w = (r[i].inv() * r[j]).as_rotvec() / dt
-    v = r.inv().apply((np.asarray(p)[j] - np.asarray(p)[i]) / dt)
+    q = np.asarray(q, float)
+    w = np.array([rot.to_rotvec(rot.mul(rot.conj(q[a]), q[b])) for a, b in zip(i, j)]) / dt
+    dp = (np.asarray(p)[j] - np.asarray(p)[i]) / dt
+    v = np.array([rot.to_rotation(qk).T @ d for qk, d in zip(q, dp)])
     return v, w
 
 
@@ -369,15 +369,14 @@ def camera_mount(R_flu_imu, T_BS):
     T = np.asarray(T_BS, float)
     R_flu_cam = np.asarray(R_flu_imu, float) @ T[:3, :3]
     R_mount = R_flu_cam @ R_BODY_CAM_FORWARD.T
-    yaw, pitch, roll = Rotation.from_matrix(R_mount).as_euler('ZYX', degrees=True)
-    return R_flu_cam, np.array([roll, pitch, yaw]), np.asarray(R_flu_imu) @ T[:3, 3]
+    rpy_deg = np.degrees(rot.rotation_to_euler(R_mount))
+    return R_flu_cam, rpy_deg, np.asarray(R_flu_imu) @ T[:3, 3]
 
 
 def mount_rotation(rpy_deg):
     """R_body_cam of a camera_mount_rpy_deg (the inverse of camera_mount's second item)."""
-    roll, pitch, yaw = rpy_deg
-    R = Rotation.from_euler('ZYX', [yaw, pitch, roll], degrees=True).as_matrix()
-    return R @ R_BODY_CAM_FORWARD
+    roll, pitch, yaw = np.radians(np.asarray(rpy_deg, float))
+    return rot.euler_to_rotation(roll, pitch, yaw) @ R_BODY_CAM_FORWARD
 
 
 def window(first_ns, start_s=0.0, duration_s=None):

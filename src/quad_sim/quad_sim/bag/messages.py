@@ -1,11 +1,14 @@
 """The contract's sensor topics as rosbags messages, for writing bags without rclpy.
 
-Used by the bag writers that make a bag from other data (bag_import, rotation_sequence):
-topic names, types, QoS (docs/CONTRACT.md) and message builders; quaternions x, y, z, w.
+Used by the bag writers that make a bag from other data (bag_import, rotation_sequence) and
+the bag readers (evaluation): topic names, types, QoS (docs/CONTRACT.md), message builders.
+Quaternions are w, x, y, z (quad_common.rotations) on the numpy side and x, y, z, w in the
+messages; `quat` and `quat_of` are where the order changes.
 """
 import shutil
 
 import numpy as np
+from quad_common.rotations import from_xyzw, IDENTITY, to_xyzw
 
 from .common import make_qos, make_typestore, open_writer
 
@@ -43,15 +46,16 @@ class Messages:
         return self.t['geometry_msgs/msg/Vector3'](x=float(v[0]), y=float(v[1]), z=float(v[2]))
 
     def quat(self, q):
-        """geometry_msgs/Quaternion from x, y, z, w."""
-        return self.t['geometry_msgs/msg/Quaternion'](x=float(q[0]), y=float(q[1]),
-                                                      z=float(q[2]), w=float(q[3]))
+        """geometry_msgs/Quaternion (x, y, z, w) of a w-first quaternion."""
+        x, y, z, w = to_xyzw(q)
+        return self.t['geometry_msgs/msg/Quaternion'](x=float(x), y=float(y), z=float(z),
+                                                      w=float(w))
 
     def imu(self, ns, gyro, accel, gyro_var=0.0, accel_var=0.0):
         ori_cov = np.zeros(9)
         ori_cov[0] = -1.0       # REP-145: no orientation
         return self.t['sensor_msgs/msg/Imu'](
-            header=self.header(ns, BODY_FRAME), orientation=self.quat((0.0, 0.0, 0.0, 1.0)),
+            header=self.header(ns, BODY_FRAME), orientation=self.quat(IDENTITY),
             orientation_covariance=ori_cov, angular_velocity=self.vec(gyro),
             angular_velocity_covariance=np.diag([float(gyro_var)] * 3).ravel(),
             linear_acceleration=self.vec(accel),
@@ -74,7 +78,7 @@ class Messages:
             p=np.array(info['p'], float), binning_x=0, binning_y=0, roi=roi)
 
     def odometry(self, ns, p, q, v_body, w_body):
-        """Pose of base_link in map (position p, quaternion q x, y, z, w), twist in base_link."""
+        """Pose of base_link in map (position p, quaternion q w, x, y, z), twist in base_link."""
         t = self.t
         pose = t['geometry_msgs/msg/Pose'](
             position=t['geometry_msgs/msg/Point'](x=float(p[0]), y=float(p[1]), z=float(p[2])),
@@ -88,6 +92,11 @@ class Messages:
 
     def cdr(self, msg):
         return self.store.serialize_cdr(msg, msg.__msgtype__)
+
+
+def quat_of(o):
+    """w-first quaternion of a (rosbags or rclpy) geometry_msgs/Quaternion."""
+    return from_xyzw((o.x, o.y, o.z, o.w))
 
 
 def write_bag(out, topics, events, build, storage='mcap', compress=False, progress=None):

@@ -15,9 +15,8 @@ import struct
 import sys
 import time
 
+from quad_common.node import reliable, run
 import rclpy
-from rclpy._rclpy_pybind11 import RCLError
-from rclpy.executors import ExternalShutdownException
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.utilities import remove_ros_args
 from rosgraph_msgs.msg import Clock
@@ -125,7 +124,7 @@ class Player:
             self.conns.append(c)
         self.clock_pub = None
         if args.clock:
-            self.clock_pub = node.create_publisher(Clock, '/clock', 10)
+            self.clock_pub = node.create_publisher(Clock, '/clock', reliable(10))
         self.start_ns = reader.start_time + int(args.start * 1e9)
         self.end_ns = reader.end_time
         self.published = 0
@@ -155,7 +154,7 @@ class Player:
             if not sleep_unless_shutdown(0.05):
                 return
         self.node.create_subscription(import_type(types[0]), self.answer, self._on_answer,
-                                      QoSProfile(depth=100), raw=True)
+                                      reliable(100), raw=True)
         # The answering node must receive the first messages too (a best-effort message
         # published before the match is simply gone): wait until it subscribes the trigger,
         # and until every replayed topic's publisher has matched the subscribers the graph
@@ -294,10 +293,8 @@ def main(argv=None):
     except BagError as exc:
         print(f'bag_play: {exc}', file=sys.stderr)
         return 1
-    rclpy.init(args=argv)
-    node = rclpy.create_node('bag_play')
-    code = 0
-    try:
+
+    def play(node):
         player = Player(node, reader, args)
         ready = player.wait_for_subscribers() if args.wait_for_subscribers else rclpy.ok()
         if ready and sleep_unless_shutdown(args.delay):
@@ -305,20 +302,14 @@ def main(argv=None):
                 pass
             # Let reliable subscribers fetch the last samples before the publishers go away.
             sleep_unless_shutdown(0.3)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except RCLError:
-        if rclpy.ok():
-            raise
-        # SIGINT/SIGTERM shut the context down while the executor was building its wait set
+
+    try:
+        return run('bag_play', lambda: rclpy.create_node('bag_play'), args=argv, spin=play)
     except BagError as exc:
         print(f'\nbag_play: {exc}', file=sys.stderr)
-        code = 1
+        return 1
     finally:
         reader.close()
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return code
 
 
 if __name__ == '__main__':

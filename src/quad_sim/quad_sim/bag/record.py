@@ -14,10 +14,8 @@ import argparse
 import pathlib
 import sys
 
-import rclpy
-from rclpy._rclpy_pybind11 import RCLError
+from quad_common.node import run
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.utilities import remove_ros_args
@@ -145,6 +143,10 @@ class Recorder(Node):
         total = sum(self.counts.values())
         self.get_logger().info(f'closed {self.out}: {total} messages on {len(self.counts)} topics')
 
+    def destroy_node(self):
+        self.close()
+        return super().destroy_node()
+
 
 def _import_type(msgtype):
     import importlib
@@ -179,27 +181,14 @@ def main(argv=None):
     if pathlib.Path(args.output).exists():
         print(f'bag_record: {args.output}: exists already, not overwriting', file=sys.stderr)
         return 1
-    rclpy.init(args=argv)  # SIGINT and SIGTERM end spin() with ExternalShutdownException
-    node = None
     try:
-        node = Recorder(args.output, args.topics, args.all, args.storage, args.flush,
-                        args.exclude, compress=args.zstd)
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except RCLError:
-        if rclpy.ok():
-            raise
-        # SIGINT/SIGTERM shut the context down while the executor was building its wait set
+        # SIGINT and SIGTERM end the spin; destroying the node closes the bag
+        return run('bag_record', lambda: Recorder(args.output, args.topics, args.all,
+                                                  args.storage, args.flush, args.exclude,
+                                                  compress=args.zstd), args=argv)
     except BagError as exc:
         print(f'bag_record: {exc}', file=sys.stderr)
         return 1
-    finally:
-        if node is not None:
-            node.close()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
 
 
 if __name__ == '__main__':

@@ -8,6 +8,7 @@ from rosbags.highlevel import AnyReader
 
 from .metrics import Series
 from ..bag.common import BagError, ensure_type, make_typestore
+from ..bag.messages import quat_of
 
 TOPICS = {
     'truth': '/sim/ground_truth',
@@ -38,10 +39,6 @@ class FlightLog:
 
 def _stamp(msg):
     return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-
-
-def _quat(o):
-    return (o.x, o.y, o.z, o.w)
 
 
 def read_flight(path, name=None, progress=True):
@@ -87,16 +84,16 @@ def read_flight(path, name=None, progress=True):
     log = FlightLog(name)
     if rows['truth']:
         log.truth = Series([_stamp(m) for m in rows['truth']],
-                           [_quat(m.pose.pose.orientation) for m in rows['truth']])
+                           [quat_of(m.pose.pose.orientation) for m in rows['truth']])
         log.truth_pos = np.array([(m.pose.pose.position.x, m.pose.pose.position.y,
                                    m.pose.pose.position.z) for m in rows['truth']])
     for key in ('dcm', 'autopilot'):
         if rows[key]:
             log.estimates[key] = Series([_stamp(m) for m in rows[key]],
-                                        [_quat(m.orientation) for m in rows[key]])
+                                        [quat_of(m.orientation) for m in rows[key]])
     if rows['vslam']:
         log.estimates['vslam'] = Series([_stamp(m) for m in rows['vslam']],
-                                        [_quat(m.pose.orientation) for m in rows['vslam']])
+                                        [quat_of(m.pose.orientation) for m in rows['vslam']])
         log.positions['vslam'] = np.array([(m.pose.position.x, m.pose.position.y,
                                             m.pose.position.z) for m in rows['vslam']])
     if rows['vslam_status']:

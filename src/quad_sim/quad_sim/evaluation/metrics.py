@@ -1,20 +1,20 @@
-"""Pure numerics of the flight evaluation (numpy/scipy only).
+"""Pure numerics of the flight evaluation (numpy and quad_common.rotations only).
 
-Attitudes are quaternions (x, y, z, w) of base_link (FLU) in map (ENU); Euler angles are the
-Z-Y-X (yaw, pitch, roll) angles the thesis reports. Errors are estimate − reference, per axis,
-wrapped to ±180°.
+Attitudes are quaternions (w, x, y, z; quad_common.rotations) of base_link (FLU) in map (ENU);
+Euler angles are the Z-Y-X (yaw, pitch, roll) angles the thesis reports. Errors are
+estimate − reference, per axis, wrapped to ±180°.
 """
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial.transform import Rotation, Slerp
+from quad_common import rotations as rot
 
 AXES = ('roll', 'pitch', 'yaw')
 
 
 @dataclass
 class Series:
-    """Attitude samples: t [s], q (N, 4) x y z w."""
+    """Attitude samples: t [s], q (N, 4) w x y z."""
 
     t: np.ndarray
     q: np.ndarray
@@ -24,7 +24,7 @@ class Series:
         self.q = np.asarray(self.q, float).reshape(-1, 4)
         order = np.argsort(self.t, kind='stable')
         self.t, self.q = self.t[order], self.q[order]
-        # Drop repeated stamps (Slerp needs strictly increasing times).
+        # Drop repeated stamps (interpolation needs strictly increasing times).
         keep = np.concatenate([[True], np.diff(self.t) > 0]) if len(self.t) else []
         self.t, self.q = self.t[keep], self.q[keep]
 
@@ -36,23 +36,24 @@ class Series:
 
 
 def quat_to_euler_deg(q):
-    """(N, 4) x y z w → (N, 3) roll, pitch, yaw [deg] (Z-Y-X convention)."""
+    """(N, 4) w x y z → (N, 3) roll, pitch, yaw [deg] (Z-Y-X convention)."""
     q = np.asarray(q, float).reshape(-1, 4)
-    x, y, z, w = q.T
-    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
-    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    return np.degrees(np.stack([roll, pitch, yaw], axis=1))
+    return np.degrees(np.array([rot.to_euler_rpy(qi) for qi in q]).reshape(-1, 3))
 
 
 def euler_deg_to_quat(e):
-    """(N, 3) roll, pitch, yaw [deg] → (N, 4) x y z w."""
+    """(N, 3) roll, pitch, yaw [deg] → (N, 4) w x y z."""
     e = np.radians(np.asarray(e, float).reshape(-1, 3))
-    return Rotation.from_euler('ZYX', e[:, ::-1]).as_quat()
+    return np.array([rot.from_euler_rpy(*ei) for ei in e]).reshape(-1, 4)
 
 
 def wrap_deg(a):
     return (np.asarray(a) + 180.0) % 360.0 - 180.0
+
+
+def slerp(q0, q1, s):
+    """q0 ⊗ q(s · log(q0⁻¹ ⊗ q1)): the shorter arc from q0 (s = 0) to q1 (s = 1)."""
+    return rot.mul(q0, rot.from_rotvec(s * rot.to_rotvec(rot.mul(rot.conj(q0), q1))))
 
 
 def interpolate(ref: Series, t):
@@ -61,8 +62,18 @@ def interpolate(ref: Series, t):
     inside = (t >= ref.t[0]) & (t <= ref.t[-1]) if len(ref) >= 2 else np.zeros(len(t), bool)
     if not inside.any():
         return inside, np.zeros((0, 4))
-    slerp = Slerp(ref.t, Rotation.from_quat(ref.q))
-    return inside, slerp(t[inside]).as_quat()
+    ti = t[inside]
+    i = np.clip(np.searchsorted(ref.t, ti, side='right') - 1, 0, len(ref) - 2)
+    s = (ti - ref.t[i]) / (ref.t[i + 1] - ref.t[i])
+    return inside, np.array([slerp(ref.q[k], ref.q[k + 1], sk) for k, sk in zip(i, s)])
+
+
+def mean_rotation(qs):
+    """Chordal L2 mean of unit quaternions (N, 4): the eigenvector of Σ q qᵀ with the largest
+    eigenvalue (Markley et al. 2007), w >= 0."""
+    qs = np.asarray(qs, float).reshape(-1, 4)
+    _, vecs = np.linalg.eigh(qs.T @ qs)
+    return rot.canonical(vecs[:, -1])
 
 
 def attitude_errors(est: Series, ref: Series, t_min=None, t_max=None):
@@ -86,16 +97,16 @@ def align_world(est: Series, ref: Series, t_min=None):
     copied from a biased IMU) reports q_est = W ⊗ q_ref. W is the mean (chordal L2) of
     q_est ⊗ q_ref⁻¹ over the samples — the attitude part of what evo's --align does; the
     result shows the estimator's own error, without its initial-alignment error.
-    Returns (aligned Series, W as x y z w, W's angle [deg]).
+    Returns (aligned Series, W as w x y z, W's angle [deg]).
     """
     sel = np.ones(len(est), bool) if t_min is None else est.t >= t_min
     inside, q_ref = interpolate(ref, est.t[sel])
     if not inside.any():
-        return est, np.array([0.0, 0.0, 0.0, 1.0]), 0.0
-    r_est = Rotation.from_quat(est.q[sel][inside])
-    w = (r_est * Rotation.from_quat(q_ref).inv()).mean()
-    aligned = Series(est.t, (w.inv() * Rotation.from_quat(est.q)).as_quat())
-    return aligned, w.as_quat(), float(np.degrees(w.magnitude()))
+        return est, rot.IDENTITY.copy(), 0.0
+    w = mean_rotation([rot.mul(qe, rot.conj(qr)) for qe, qr in zip(est.q[sel][inside], q_ref)])
+    w_inv = rot.conj(w)
+    aligned = Series(est.t, [rot.mul(w_inv, q) for q in est.q])
+    return aligned, w, float(np.degrees(rot.angle_between(rot.IDENTITY, w)))
 
 
 def stats(err):
@@ -166,7 +177,7 @@ def step_response(t, y, t_step, y0, y1, window_s):
 
 
 def tum_lines(t, q, p=None):
-    """TUM trajectory format: 'timestamp tx ty tz qx qy qz qw' per line."""
+    """TUM trajectory format: 'timestamp tx ty tz qx qy qz qw' per line (q: w x y z)."""
     p = np.zeros((len(t), 3)) if p is None else np.asarray(p, float).reshape(-1, 3)
-    return [f'{ti:.9f} {a:.6f} {b:.6f} {c:.6f} {qi[0]:.9f} {qi[1]:.9f} {qi[2]:.9f} {qi[3]:.9f}'
-            for ti, (a, b, c), qi in zip(t, p, q)]
+    return [f'{ti:.9f} {a:.6f} {b:.6f} {c:.6f} {x:.9f} {y:.9f} {z:.9f} {w:.9f}'
+            for ti, (a, b, c), (x, y, z, w) in zip(t, p, (rot.to_xyzw(qi) for qi in q))]
