@@ -1,12 +1,16 @@
-"""Closed loop at core level: quad_sim's gimbal rig + DCM + two-loop PID, lockstep at 200 Hz.
+"""Closed loop at core level: quad_sim's gimbal rig + DCM + supervisor + two-loop PID,
+lockstep at 200 Hz.
 
 Each IMU sample is estimated and answered with a motor command before the simulation
-advances (what sim_node's lockstep does over topics), so the runs are deterministic. Shared by
+advances (what sim_node's lockstep does over topics), so the runs are deterministic. The
+command goes through the same quad_attitude.supervisor.Supervisor as controller_node's (RC
+and attitude stamped with the sample: fresh, source IMU). Shared by
 test_quad_attitude_closed_loop.py and bench/bench_attitude_closed_loop.py.
 """
 import numpy as np
 from quad_attitude import controller as ctl
 from quad_attitude import dcm
+from quad_attitude.supervisor import Stamped, Supervisor, SupervisorConfig
 from quad_sim.params import MotorParams, VehicleParams
 from quad_sim.pilot import Scenario
 from quad_sim.simulator import SimConfig, Simulator
@@ -22,7 +26,8 @@ def fly(gains, motor_tau, segments, t_end, seed=0):
                     SimConfig(rig='gimbal', camera_enabled=False, seed=seed),
                     scenario=Scenario({'rc': {'segments': [SPIN_UP] + list(segments)}}))
     p = ctl.ControllerParams(gains=gains)
-    est, cst, mag, t_prev = None, ctl.ControllerState(), None, None
+    sup = Supervisor(SupervisorConfig(source='imu', pwm_min=p.vehicle.pwm_min))
+    est, cst, mag, t_prev, ref = None, ctl.ControllerState(), None, None, (0.0, 0.0, 0.0)
     log = []
     while sim.t < t_end:
         if sim.due('mag'):
@@ -34,11 +39,11 @@ def fly(gains, motor_tau, segments, t_end, seed=0):
                 est = dcm.initial_state(accel, mag)
             else:
                 est = dcm.update(est, gyro.tolist(), accel.tolist(), mag, t - t_prev)
-            dt = 0.0 if t_prev is None else t - t_prev
             t_prev = t
-            ch = sim.rc_sample()
-            ref = ctl.rc_reference(ch, cst.yaw_ref, dt, p)
-            cst, out = ctl.step(cst, dcm.euler_zyx(est.r), est.omega, ref, ch[2], dt, p)
+            d = sup.step(t, Stamped(t, sim.rc_sample()), Stamped(t, dcm.euler_zyx(est.r)),
+                         None, cst.armed)
+            assert d.armed, d       # fresh RC and attitude: the supervisor lets it fly
+            cst, out, ref = ctl.supervised_step(cst, d, est.omega, ref[2], p)
             sim.set_command(out.pwm_us, out.armed)
             log.append((t, *sim.quad.euler(), *ref))
         sim.step()

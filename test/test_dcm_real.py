@@ -5,7 +5,9 @@ import pathlib
 from harness import RosGraph
 import numpy as np
 import pytest
+from quad_attitude import conversions as cv
 from quad_attitude import dcm, imu_log
+from quad_common import rotations
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu
 
@@ -30,7 +32,7 @@ def _msg(t_ns, gyro, accel):
 
 
 def _sec(stamp):
-    return stamp.sec + stamp.nanosec * 1e-9      # as quad_attitude.conversions.stamp_to_sec
+    return stamp.sec + stamp.nanosec * 1e-9      # as quad_common.node.stamp_to_s
 
 
 def _offline(t, gyro, accel, params):
@@ -81,7 +83,7 @@ def test_dcm_node_on_real_flight_equals_core(tmp_path):
         o = got.get(round(t[k], 6))
         if o is None:
             continue
-        rn = dcm.matrix_from_quat([o.x, o.y, o.z, o.w])
+        rn = rotations.to_rotation(rotations.normalize(cv.quat_wxyz(o)))
         rc = np.array(r).reshape(3, 3)
         c = (np.trace(rn.T @ rc) - 1.0) / 2.0
         diffs.append(math.degrees(math.acos(max(-1.0, min(1.0, c)))))

@@ -8,18 +8,21 @@ fixtures/fault_relay.py, which injects on a fixed stamp schedule (sim seconds):
     6.500 - 6.506  gyro 100 rad/s, accel 1000   9.000 - 10.000 RC silent (1 s)
     7.000 - 7.006  a copy stamped 50 ms back    11.0 -         dcm_node SIGKILLed, restarted
 
-Each fault must be detected (log line, status topic), the graph must keep running and
-recover; the figures the asserts use are the ones docs/FAULTS.md reports.
+Each fault must be detected (a record of the node's log on /rosout, the status topic), the
+graph must keep running and recover; the figures the asserts use are the ones docs/FAULTS.md
+reports. Everything is observed on messages with deadlines (no process output is read).
 """
 import os
 import sys
 import time
 
-from harness import RosGraph
+from harness import RosGraph, wait_until
 from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
 from quad_interfaces.msg import ControllerStatus, MotorCommand
+from rcl_interfaces.msg import Log
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), 'fixtures'))
@@ -34,6 +37,11 @@ IMU_FAULTS = [{'kind': 'nan', 'from': 6.0, 'to': 6.006},
 RC_LOST = (9.0, 10.0)
 KILL_AT = 11.0
 FAILSAFE_DISARM_S = 0.3
+# /rosout as rcl publishes it (reliable, transient local, keep last 1000)
+ROSOUT_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
+NODES = {'dcm': 'dcm_node', 'dcm2': 'dcm_node_restarted', 'ctl': 'controller_node',
+         'sim': 'sim_node'}
 
 
 @pytest.fixture(scope='module')
@@ -44,6 +52,7 @@ def flight(tmp_path_factory):
         est = g.collect('/imu/data', Imu, qos=BEST_EFFORT)
         cmds = g.collect('/motors/command', MotorCommand, qos=RELIABLE)
         status = g.collect('/controller/status', ControllerStatus, qos=STATUS_QOS)
+        rosout = g.collect('/rosout', Log, qos=ROSOUT_QOS)
         relay = start_relay(g, [
             {'type': 'imu', 'src': '/fault/imu_raw', 'dst': '/imu/data_raw',
              'faults': IMU_FAULTS},
@@ -84,15 +93,29 @@ def flight(tmp_path_factory):
         assert wait_sim_time(gt, t_on + 2.5, timeout=60.0, proc=sim)
         g.assert_running(sim, ctl, relay, dcm2)
         g.stop(sim)
-        logs = {'dcm': dcm.output(), 'dcm2': dcm2.output(), 'ctl': ctl.output(),
-                'sim': sim.output(), 'relay': relay.output()}
+        # the records the tests look for, each within a deadline (the flight is over: no
+        # later record of these kinds can come)
+        for node, text in (('dcm_node', 'gap of 0.50'), ('controller_node', 'gap of 0.50'),
+                           ('controller_node', 'RC back: failsafe cleared'),
+                           ('controller_node', 'no recent attitude estimate'),
+                           ('dcm_node_restarted', 'attitude initialised')):
+            assert wait_until(lambda: _records(rosout, node, text), 10.0), (node, text)
+        with rosout._cond:
+            records = list(rosout.msgs)
+        logs = {k: '\n'.join(m.msg for m in records if m.name == n) for k, n in NODES.items()}
     gt_t, gt_rpy = truth_table(gt.msgs)
     return dict(gt_t=gt_t, gt_rpy=gt_rpy, est=list(est.msgs), cmds=list(cmds.msgs),
                 status=list(status.msgs), status_wall=list(status.times), logs=logs,
                 t_kill=t_kill, t_back=t_back, wall_restart=wall_restart)
 
 
+def _records(rosout, node, text):
+    with rosout._cond:
+        return [m for m in rosout.msgs if m.name == node and text in m.msg]
+
+
 def _log_count(log, text):
+    """Records of one node (joined by logs[...]) containing text."""
     return log.count(text)
 
 

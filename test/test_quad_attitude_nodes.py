@@ -1,12 +1,20 @@
-"""Integration tests of dcm_node and controller_node: real executables, synthetic topics."""
+"""Integration tests of dcm_node and controller_node: real executables, synthetic topics.
+
+Everything is observed on messages with deadlines: the output topics, /controller/status and
+the nodes' log as rcl_interfaces/Log on /rosout (in publication order, so a later record is
+a marker: once it is in, every earlier one is too). An absence is proved by a later message
+that went the same way.
+"""
 import math
 import time
 
 from geometry_msgs.msg import PoseStamped
-from harness import RosGraph
+from harness import RosGraph, wait_until
 import numpy as np
-from quad_attitude import dcm
+from quad_attitude import conversions as cv
+from quad_common import rotations
 from quad_interfaces.msg import ControllerStatus, MotorCommand, RcChannels
+from rcl_interfaces.msg import Log
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu, MagneticField
 
@@ -16,6 +24,25 @@ RELIABLE = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
 STATUS_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 BEST_EFFORT = QoSProfile(depth=500, reliability=ReliabilityPolicy.BEST_EFFORT)
+# /rosout as rcl publishes it (reliable, transient local, keep last 1000)
+ROSOUT_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def logged(rosout, node, text):
+    """The /rosout records of `node` containing `text`, in order."""
+    with rosout._cond:
+        return [m for m in rosout.msgs if m.name == node and text in m.msg]
+
+
+def matrix_from_euler(roll, pitch, yaw):
+    return rotations.euler_to_rotation(roll, pitch, yaw)
+
+
+def set_orientation(o, r):
+    """Message quaternion o := rotation matrix r (x, y, z, w via quad_attitude.conversions)."""
+    q = cv.to_quaternion(rotations.from_rotation(r))
+    o.x, o.y, o.z, o.w = q.x, q.y, q.z, q.w
 
 
 def _stamp(msg, t):
@@ -50,8 +77,7 @@ def _mag(t, r):
 
 
 def _rpy(msg):
-    q = msg.orientation
-    return np.degrees(dcm.euler_zyx(dcm.matrix_from_quat([q.x, q.y, q.z, q.w])))
+    return np.degrees(cv.quat_to_euler(msg.orientation))
 
 
 def _wait_sub(g, *pubs):
@@ -65,6 +91,7 @@ def test_dcm_node_level_tilted_and_bad_input(tmp_path):
         b = g.start('quad_attitude', 'dcm_node', name='dcm_b',
                     remap={'/imu/data_raw': '/b/imu/data_raw', '/imu/mag': '/b/imu/mag',
                            '/imu/data': '/b/imu/data'})
+        rosout = g.collect('/rosout', Log, qos=ROSOUT_QOS)
         out_a = g.collect('/imu/data', Imu, qos=BEST_EFFORT)
         out_b = g.collect('/b/imu/data', Imu, qos=BEST_EFFORT)
         raw_a = g.publisher('/imu/data_raw', Imu, RELIABLE)
@@ -73,8 +100,8 @@ def test_dcm_node_level_tilted_and_bad_input(tmp_path):
         mag_b = g.publisher('/b/imu/mag', MagneticField, RELIABLE)
         _wait_sub(g, raw_a, mag_a, raw_b, mag_b)
 
-        r_level = dcm.matrix_from_euler(0.0, 0.0, math.pi / 2)    # level, facing north
-        r_tilt = dcm.matrix_from_euler(math.radians(15), math.radians(-10), math.radians(30))
+        r_level = matrix_from_euler(0.0, 0.0, math.pi / 2)    # level, facing north
+        r_tilt = matrix_from_euler(math.radians(15), math.radians(-10), math.radians(30))
         good = []
         bad = set()
         t = 100.0
@@ -139,10 +166,16 @@ def test_dcm_node_level_tilted_and_bad_input(tmp_path):
         np.testing.assert_allclose([out_b.msgs[-1].linear_acceleration.x,
                                     out_b.msgs[-1].linear_acceleration.z],
                                    (r_tilt.T @ [0, 0, G])[[0, 2]], atol=1e-9)
-        log = a.output()
+        # A marker: a zero magnetic field (a new warning) after every sample above has been
+        # handled; once its record is in, so is every earlier warning.
+        zero = _mag(tg, r_level)
+        zero.magnetic_field.x = zero.magnetic_field.y = zero.magnetic_field.z = 0.0
+        mag_a.publish(zero)
+        assert wait_until(lambda: logged(rosout, 'dcm_a', 'zero mag'), 10.0), a.tail()
         for text in ('non-finite gyro', 'non-finite accel', 'absurd gyro', 'absurd accel',
                      'repeated stamp', 'backwards stamp', 'gap of', 'non-finite mag'):
-            assert log.count(text) == 1, f'{text!r} warned {log.count(text)} times\n{log}'
+            n = len(logged(rosout, 'dcm_a', text))
+            assert n == 1, f'{text!r} warned {n} times\n{a.tail()}'
 
 
 SYNC_TIMEOUT = 2.0  # [s] wall: controller_node's wait for /imu/data (long: a busy machine)
@@ -162,15 +195,14 @@ class _Feeder:
 
     def estimate(self, t, rpy, gyro=(0, 0, 0)):
         """Publish a /imu/data sample (the DCM's output) at stamp t."""
-        r = dcm.matrix_from_euler(*rpy)
+        r = matrix_from_euler(*rpy)
         est = _raw(t, r, gyro=gyro)
-        est.orientation.x, est.orientation.y, est.orientation.z, est.orientation.w = \
-            (float(x) for x in dcm.quat_from_matrix(r))
+        set_orientation(est.orientation, r)
         est.orientation_covariance[0] = 1e-4
         self.imu.publish(est)
 
     def run(self, n, ch=None, imu_rpy=(0, 0, 0), vision_rpy=None, gyro=(0, 0, 0)):
-        r_imu = dcm.matrix_from_euler(*imu_rpy)
+        r_imu = matrix_from_euler(*imu_rpy)
         for k in range(n):
             self.t += 0.005
             if ch is not None and k % 4 == 0:
@@ -181,9 +213,7 @@ class _Feeder:
             if vision_rpy is not None and k % 20 == 0:
                 p = _stamp(PoseStamped(), self.t)
                 p.header.frame_id = 'map'
-                q = dcm.quat_from_matrix(dcm.matrix_from_euler(*vision_rpy))
-                o = p.pose.orientation
-                o.x, o.y, o.z, o.w = (float(x) for x in q)
+                set_orientation(p.pose.orientation, matrix_from_euler(*vision_rpy))
                 self.pose.publish(p)
             self.estimate(self.t, imu_rpy, gyro)
             time.sleep(0.001)
@@ -200,6 +230,7 @@ def test_controller_node(tmp_path):
                             'imu_sync_timeout': SYNC_TIMEOUT})
         cmds = g.collect('/motors/command', MotorCommand, qos=RELIABLE)
         status = g.collect('/controller/status', ControllerStatus, qos=STATUS_QOS)
+        rosout = g.collect('/rosout', Log, qos=ROSOUT_QOS)
         f = _Feeder(g)
         deadline = time.monotonic() + 15.0      # until the command topic is matched both ways
         while len(cmds) == 0 and time.monotonic() < deadline:
@@ -287,7 +318,10 @@ def test_controller_node(tmp_path):
         # (here rolled +10 deg), not with the older (level) one
         t1 = round(f.t + 0.005, 6)
         f.raw.publish(_raw(t1, np.eye(3)))
-        time.sleep(0.3)
+        # marker: a status stamped t1 (the 10 Hz status carries the latest raw stamp) shows
+        # the sample has been taken in; it must not have been answered
+        assert status.wait_for(1, timeout=10.0, predicate=lambda s: round(_t(s), 6) == t1), \
+            c.tail()
         assert not [m for m in cmds.msgs if round(_t(m), 6) == t1], 'answered before /imu/data'
         f.estimate(t1, (math.radians(10), 0, 0))
         m = wait_cmd(t1)
@@ -297,15 +331,23 @@ def test_controller_node(tmp_path):
         t2, t3 = round(t1 + 0.005, 6), round(t1 + 0.010, 6)
         f.raw.publish(_raw(t2, np.eye(3)))
         wait_cmd(t2)
+        sent = time.monotonic()
         f.raw.publish(_raw(t3, np.eye(3)))
-        time.sleep(0.3)
-        f.estimate(t3, (math.radians(-10), 0, 0))
-        m = wait_cmd(t3)
+        m = wait_cmd(t3)        # without its /imu/data, sooner than a sync timeout
+        assert time.monotonic() - sent < SYNC_TIMEOUT, 'the next sample waited for /imu/data'
         assert m.armed and int(m.pwm_us[1]) > int(m.pwm_us[3]) + 10, list(m.pwm_us)
+        f.estimate(t3, (math.radians(-10), 0, 0))
         g.assert_running(c)
-        log = c.output()
-        assert log.count('vision pose stale') == 1
-        assert log.count('RC lost') == 1 and 'non-finite gyro' in log
-        assert log.count('no /imu/data within') == 1, log
-        assert log.count('vision attitude disagrees with the IMU by 10.0 deg (> 5.0 for 0.5 s)') \
-            == 1 and log.count('vision attitude agrees with the IMU again') == 1, log
+        # A marker: an /rc/in without channels (a new warning); once its record is in, every
+        # earlier warning of the node is too.
+        f.rc.publish(_stamp(RcChannels(), f.t))
+        assert wait_until(lambda: logged(rosout, 'controller_node', 'channels 1-4 missing'),
+                          10.0), c.tail()
+
+        def count(text):
+            return len(logged(rosout, 'controller_node', text))
+        assert count('vision pose stale') == 1
+        assert count('RC lost') == 1 and count('non-finite gyro') >= 1
+        assert count('no /imu/data within') == 1, c.tail()
+        assert count('vision attitude disagrees with the IMU by 10.0 deg (> 5.0 for 0.5 s)') \
+            == 1 and count('vision attitude agrees with the IMU again') == 1, c.tail()

@@ -46,6 +46,8 @@ import math
 from typing import NamedTuple, Sequence, Tuple
 
 import numpy as np
+from quad_common.contract import (RC_CENTER_US, RC_HALF_RANGE_US, RC_PITCH, RC_ROLL,
+                                  RC_YAW)
 
 AXES = ('roll', 'pitch', 'yaw')
 
@@ -106,7 +108,7 @@ class ControllerParams:
     yaw_center: float = 0.0                     # heading mode: reference at 1500 us [rad]
     yaw_rate_max: float = math.radians(90.0)    # rate mode: rate at 500 us [rad/s]
     rc_sign: Tuple[float, float, float] = (1.0, 1.0, 1.0)   # roll, pitch, yaw stick signs
-    rc_center_us: float = 1500.0                # stick centre [us]
+    rc_center_us: float = RC_CENTER_US         # stick centre [us]
     throttle_cutoff_us: float = 1040.0          # throttle <= this: disarmed [us]
 
 
@@ -152,19 +154,20 @@ def axis_step(e: float, omega: float, integral: float, g: AxisGains, dt: float):
 
 def stick(pulse_us: float, params: ControllerParams) -> float:
     """Stick deflection in [-1, 1] from a pulse [us]."""
-    return max(-1.0, min(1.0, (float(pulse_us) - params.rc_center_us) / 500.0))
+    return max(-1.0, min(1.0, (float(pulse_us) - params.rc_center_us) / RC_HALF_RANGE_US))
 
 
 def rc_reference(ch_us: Sequence[float], yaw_ref_prev: float, dt: float,
                  params: ControllerParams) -> Tuple[float, float, float]:
     """(roll, pitch, yaw) reference [rad] from channels 1, 2, 4 (``ch_us`` index 0 = ch 1)."""
     sr, sp, sy = params.rc_sign
-    roll = sr * stick(ch_us[0], params) * params.max_angle
-    pitch = sp * stick(ch_us[1], params) * params.max_angle
+    roll = sr * stick(ch_us[RC_ROLL], params) * params.max_angle
+    pitch = sp * stick(ch_us[RC_PITCH], params) * params.max_angle
+    yaw_stick = stick(ch_us[RC_YAW], params)
     if params.yaw_mode == 'rate':
-        yaw = wrap_pi(yaw_ref_prev + sy * stick(ch_us[3], params) * params.yaw_rate_max * dt)
+        yaw = wrap_pi(yaw_ref_prev + sy * yaw_stick * params.yaw_rate_max * dt)
     else:
-        yaw = wrap_pi(params.yaw_center + sy * stick(ch_us[3], params) * params.yaw_max_angle)
+        yaw = wrap_pi(params.yaw_center + sy * yaw_stick * params.yaw_max_angle)
     return roll, pitch, yaw
 
 
@@ -264,3 +267,24 @@ def step(state: ControllerState, attitude: Sequence[float], rates: Sequence[floa
     osq = limit(coll, us, v)
     out = ControlOutput(pwm_from_omega_sq(osq, v), True, tuple(us), tuple(rc), tuple(err))
     return ControllerState(tuple(integ), state.yaw_ref, True), out
+
+
+def supervised_step(state: ControllerState, decision, rates: Sequence[float],
+                    reference_yaw: float, params: ControllerParams):
+    """One control step of what quad_attitude.supervisor decided. Returns (new state,
+    ControlOutput, reference).
+
+    The reference comes from ``decision.sticks``, or is level with the heading held at
+    ``reference_yaw`` (the previous reference's yaw) when there are none; the attitude,
+    throttle, arming and dt are the decision's (no attitude: the motors stop)."""
+    if decision.sticks is not None:
+        ref = rc_reference(decision.sticks, state.yaw_ref, decision.dt, params)
+    else:
+        ref = (0.0, 0.0, reference_yaw)
+    attitude = decision.attitude if decision.attitude is not None else (0.0, 0.0, 0.0)
+    state = state._replace(yaw_ref=ref[2])
+    state, out = step(state, attitude, rates, ref, decision.throttle_us, decision.dt, params,
+                      decision.armed)
+    if not out.armed and params.yaw_mode == 'rate':
+        state = state._replace(yaw_ref=attitude[2])
+    return state, out, ref

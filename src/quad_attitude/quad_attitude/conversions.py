@@ -1,21 +1,19 @@
 """The only module of quad_attitude that knows both numpy/core types and ROS messages.
 
-Messages carry quaternions as (x, y, z, w) of base_link (FLU) in map (ENU); the core uses
-rotation matrices (body -> world) and ZYX Euler angles in the same frames, so no axis change
-happens here, only representation changes.
+Messages carry quaternions as (x, y, z, w) of base_link (FLU) in map (ENU); the cores use
+rotation matrices (body -> world), ZYX Euler angles and w-first quaternions
+(quad_common.rotations) in the same frames, so no axis change happens here, only
+representation changes.
 """
 import math
 
-from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Quaternion, Vector3
 import numpy as np
-from quad_attitude import dcm
+from quad_common import rotations
 from quad_interfaces.msg import ControllerStatus, MotorCommand
 from sensor_msgs.msg import Imu
 
-
-def stamp_to_sec(stamp: Time) -> float:
-    return stamp.sec + stamp.nanosec * 1e-9
+from . import dcm
 
 
 def vec3(v: Vector3) -> tuple:
@@ -26,23 +24,25 @@ def to_vector3(v) -> Vector3:
     return Vector3(x=float(v[0]), y=float(v[1]), z=float(v[2]))
 
 
-def quat_tuple(q: Quaternion) -> tuple:
-    """(x, y, z, w) of a message quaternion."""
-    return (q.x, q.y, q.z, q.w)
+def quat_wxyz(q: Quaternion) -> np.ndarray:
+    """w-first quaternion of a message quaternion (not normalised)."""
+    return rotations.from_xyzw((q.x, q.y, q.z, q.w))
 
 
-def to_quaternion(q) -> Quaternion:
-    """Message quaternion from (x, y, z, w)."""
-    return Quaternion(x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3]))
+def to_quaternion(q_wxyz) -> Quaternion:
+    """Message quaternion of a w-first quaternion."""
+    x, y, z, w = rotations.to_xyzw(q_wxyz)
+    return Quaternion(x=float(x), y=float(y), z=float(z), w=float(w))
 
 
-def quat_to_euler(q) -> tuple:
-    """ZYX (roll, pitch, yaw) [rad] of a quaternion (x, y, z, w); raises ValueError if bad."""
-    q = np.asarray(q, dtype=float)
+def quat_to_euler(q: Quaternion) -> tuple:
+    """ZYX (roll, pitch, yaw) [rad] of a message quaternion; ValueError if not finite or of
+    zero norm (it is normalised otherwise)."""
+    q = quat_wxyz(q)
     n = float(np.linalg.norm(q))
     if not np.all(np.isfinite(q)) or n < 1e-6:
         raise ValueError('quaternion is not finite or has zero norm')
-    return dcm.euler_zyx(dcm.matrix_from_quat(q / n))
+    return tuple(float(a) for a in rotations.to_euler_rpy(q / n))
 
 
 def imu_estimate_msg(src: Imu, state: dcm.DcmState, orientation_cov) -> Imu:
@@ -53,7 +53,7 @@ def imu_estimate_msg(src: Imu, state: dcm.DcmState, orientation_cov) -> Imu:
     """
     out = Imu()
     out.header = src.header
-    out.orientation = to_quaternion(dcm.quat_from_matrix(dcm.matrix(state)))
+    out.orientation = to_quaternion(rotations.from_rotation(dcm.matrix(state)))
     out.orientation_covariance = [float(c) for c in orientation_cov]
     out.angular_velocity = to_vector3(state.omega)
     out.angular_velocity_covariance = src.angular_velocity_covariance

@@ -43,6 +43,7 @@ import math
 from typing import NamedTuple, Optional, Sequence
 
 import numpy as np
+from quad_common import rotations
 
 G0 = 9.80665  # standard gravity [m/s^2]
 
@@ -487,54 +488,22 @@ def gyro_bias(state: DcmState) -> np.ndarray:
 
 def euler_zyx(r) -> tuple:
     """(roll, pitch, yaw) [rad] of a body -> world rotation (9 floats or 3x3)."""
-    r = np.asarray(r, dtype=float).reshape(9)
-    roll = math.atan2(r[7], r[8])
-    pitch = -math.asin(max(-1.0, min(1.0, r[6])))
-    yaw = math.atan2(r[3], r[0])
-    return roll, pitch, yaw
+    return tuple(float(a) for a in rotations.rotation_to_euler(np.reshape(r, (3, 3))))
 
 
-def matrix_from_euler(roll: float, pitch: float, yaw: float) -> np.ndarray:
-    """R = Rz(yaw) Ry(pitch) Rx(roll), body -> world."""
-    cr, sr = math.cos(roll), math.sin(roll)
-    cp, sp = math.cos(pitch), math.sin(pitch)
-    cy, sy = math.cos(yaw), math.sin(yaw)
-    return np.array([
-        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-        [-sp, cp * sr, cp * cr],
-    ])
+# Rotations are quad_common.rotations (w-first); these names stay for the bench scripts
+# (bench/bench_attitude*.py, bench/bench_vslam_gyro.py) that still call them.
+matrix_from_euler = rotations.euler_to_rotation
 
 
 def quat_from_matrix(r) -> np.ndarray:
-    """Unit quaternion (x, y, z, w), w >= 0, of a rotation matrix."""
-    m = np.asarray(r, dtype=float).reshape(3, 3)
-    tr = m[0, 0] + m[1, 1] + m[2, 2]
-    if tr > 0.0:
-        s = math.sqrt(tr + 1.0) * 2.0
-        q = [(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, 0.25 * s]
-    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
-        s = math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2]) * 2.0
-        q = [0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s, (m[2, 1] - m[1, 2]) / s]
-    elif m[1, 1] > m[2, 2]:
-        s = math.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2]) * 2.0
-        q = [(m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s, (m[0, 2] - m[2, 0]) / s]
-    else:
-        s = math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1]) * 2.0
-        q = [(m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s, (m[1, 0] - m[0, 1]) / s]
-    q = np.array(q)
-    q /= np.linalg.norm(q)
-    return -q if q[3] < 0 else q
+    """Deprecated (x, y, z, w order): quad_common.rotations.from_rotation is w-first."""
+    return rotations.to_xyzw(rotations.from_rotation(np.reshape(r, (3, 3))))
 
 
 def matrix_from_quat(q) -> np.ndarray:
-    """Rotation matrix of a quaternion (x, y, z, w)."""
-    x, y, z, w = np.asarray(q, dtype=float) / np.linalg.norm(q)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
+    """Deprecated (x, y, z, w order): quad_common.rotations.to_rotation is w-first."""
+    return rotations.to_rotation(rotations.normalize(rotations.from_xyzw(q)))
 
 
 def run(gyro: np.ndarray, accel: np.ndarray, mag: Optional[np.ndarray], dt,

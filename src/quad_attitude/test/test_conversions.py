@@ -1,27 +1,35 @@
-"""Message <-> core conversions (quaternion order x, y, z, w; frames unchanged)."""
+"""Message <-> core conversions (messages x, y, z, w; cores w-first; frames unchanged)."""
 import math
 
+from geometry_msgs.msg import Quaternion
 import numpy as np
 import pytest
 from quad_attitude import conversions as cv
 from quad_attitude import dcm
+from quad_common import rotations
+from quad_common.node import stamp_to_s
 from sensor_msgs.msg import Imu
 
 
+def _q(x, y, z, w):
+    return Quaternion(x=float(x), y=float(y), z=float(z), w=float(w))
+
+
 def test_quaternion_order_and_euler():
-    r = dcm.matrix_from_euler(0.1, -0.2, 2.0)
-    q = cv.to_quaternion(dcm.quat_from_matrix(r))
+    r = rotations.euler_to_rotation(0.1, -0.2, 2.0)
+    q = cv.to_quaternion(rotations.from_rotation(r))
     assert q.w > 0
-    np.testing.assert_allclose(cv.quat_to_euler(cv.quat_tuple(q)), (0.1, -0.2, 2.0), atol=1e-12)
+    np.testing.assert_allclose(cv.quat_to_euler(q), (0.1, -0.2, 2.0), atol=1e-12)
+    np.testing.assert_allclose(rotations.to_rotation(cv.quat_wxyz(q)), r, atol=1e-12)
     # 90 deg yaw: z and w carry it (x, y, z, w order)
-    q = cv.to_quaternion(dcm.quat_from_matrix(dcm.matrix_from_euler(0, 0, math.pi / 2)))
+    q = cv.to_quaternion(rotations.from_euler_rpy(0, 0, math.pi / 2))
     assert (q.x, q.y) == pytest.approx((0, 0)) and q.z == pytest.approx(q.w)
     # non-unit quaternions are normalised, garbage rejected
-    np.testing.assert_allclose(cv.quat_to_euler((0, 0, 2 * math.sin(0.25), 2 * math.cos(0.25))),
-                               (0, 0, 0.5), atol=1e-12)
+    np.testing.assert_allclose(cv.quat_to_euler(_q(0, 0, 2 * math.sin(0.25),
+                                                   2 * math.cos(0.25))), (0, 0, 0.5), atol=1e-12)
     for bad in [(0, 0, 0, 0), (math.nan, 0, 0, 1)]:
         with pytest.raises(ValueError):
-            cv.quat_to_euler(bad)
+            cv.quat_to_euler(_q(*bad))
 
 
 def test_imu_estimate_message():
@@ -32,11 +40,11 @@ def test_imu_estimate_message():
     src.angular_velocity_covariance[0] = 1e-6
     st = dcm.initial_state((0.0, 1.0, 9.7), None)._replace(omega=(0.1, 0.2, 0.3))
     out = cv.imu_estimate_msg(src, st, [1e-4, 0, 0, 0, 1e-4, 0, 0, 0, 1e-3])
-    assert cv.stamp_to_sec(out.header.stamp) == 12.5 and out.header.frame_id == 'base_link'
+    assert stamp_to_s(out.header.stamp) == 12.5 and out.header.frame_id == 'base_link'
     assert (out.angular_velocity.x, out.angular_velocity.z) == (0.1, 0.3)
     assert out.linear_acceleration.z == 9.8 and out.angular_velocity_covariance[0] == 1e-6
     assert out.orientation_covariance[8] == 1e-3
-    roll, pitch, _ = cv.quat_to_euler(cv.quat_tuple(out.orientation))
+    roll, pitch, _ = cv.quat_to_euler(out.orientation)
     assert roll == pytest.approx(math.atan2(1.0, 9.7)) and pitch == pytest.approx(0.0)
 
 

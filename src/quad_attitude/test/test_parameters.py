@@ -1,0 +1,84 @@
+"""dcm_node's and controller_node's parameter tables are the single source of their config
+files and README tables. Run with QUAD_WRITE_PARAMS=1 to rewrite both after changing a table.
+"""
+import math
+import os
+import pathlib
+import re
+
+import pytest
+from quad_attitude import controller as ctl
+from quad_attitude import dcm
+from quad_attitude.estimator import EstimatorConfig
+from quad_attitude.parameters import (controller_config, CONTROLLER_NODE,
+                                      CONTROLLER_YAML_HEADER, dcm_config, DCM_NODE,
+                                      DCM_YAML_HEADER, orientation_covariance)
+from quad_attitude.supervisor import SupervisorConfig
+from quad_common.params import defaults, markdown, yaml_text
+
+PKG = pathlib.Path(__file__).resolve().parents[1]
+README = PKG / 'README.md'
+WRITE = os.environ.get('QUAD_WRITE_PARAMS') == '1'
+NODES = [('dcm_node', DCM_NODE, DCM_YAML_HEADER, 'dcm.yaml'),
+         ('controller_node', CONTROLLER_NODE, CONTROLLER_YAML_HEADER, 'controller.yaml')]
+
+
+def _markers(node):
+    return (f'<!-- {node} parameters: written from quad_attitude/parameters.py -->\n',
+            f'<!-- end of {node} parameters -->\n')
+
+
+@pytest.mark.parametrize('node,table,header,file', NODES)
+def test_config_yaml_is_the_table(node, table, header, file):
+    path = PKG / 'config' / file
+    want = yaml_text(node, table, header)
+    if WRITE:
+        path.write_text(want)
+    assert path.read_text() == want, \
+        f'config/{file} differs from the table: QUAD_WRITE_PARAMS=1 rewrites it'
+
+
+@pytest.mark.parametrize('node,table,header,file', NODES)
+def test_readme_table_is_the_table(node, table, header, file):
+    begin, end = _markers(node)
+    text = README.read_text()
+    block = re.compile(re.escape(begin) + '.*?' + re.escape(end), re.S)
+    assert block.search(text), f'README.md has no {begin.strip()} ... {end.strip()} block'
+    want = begin + markdown(table) + end
+    if WRITE:
+        text = block.sub(lambda _: want, text)
+        README.write_text(text)
+    assert block.search(text).group(0) == want, \
+        'README.md parameter table differs from the table: QUAD_WRITE_PARAMS=1 rewrites it'
+
+
+@pytest.mark.parametrize('table', [DCM_NODE, CONTROLLER_NODE])
+def test_table_is_consistent(table):
+    names = [p.name for p in table]
+    assert len(names) == len(set(names))
+    for p in table:
+        assert p.check(p.default) == p.default, p.name
+        assert p.description and '|' not in p.description, p.name
+
+
+def test_defaults_give_the_cores_defaults():
+    cfg = dcm_config(defaults(DCM_NODE))
+    assert cfg == EstimatorConfig()
+    assert orientation_covariance(defaults(DCM_NODE))[8] == pytest.approx(0.05 ** 2)
+    params, sup, problems = controller_config(defaults(CONTROLLER_NODE))
+    assert problems == [] and sup == SupervisorConfig()
+    assert params == ctl.ControllerParams()
+
+
+def test_bad_values_named():
+    with pytest.raises(ValueError, match='mode'):
+        dcm_config(dict(defaults(DCM_NODE), mode='fast'))
+    v = dict(defaults(CONTROLLER_NODE), yaw_mode='spin', rc_sign=[1.0], attitude_source='gps')
+    params, sup, problems = controller_config(v)
+    assert params.yaw_mode == 'heading' and params.rc_sign == (1.0, 1.0, 1.0)
+    assert sup.source == 'rc' and len(problems) == 3
+    v = dict(defaults(CONTROLLER_NODE), **{'roll.kp': 9.8, 'max_angle_deg': 30.0})
+    params, _, _ = controller_config(v)
+    assert params.gains['roll'].kp == 9.8 and params.max_angle == math.radians(30.0)
+    assert dcm_config(dict(defaults(DCM_NODE), mode='thesis')).params.mode == 'thesis'
+    assert dcm.MODES == ('robust', 'thesis')
