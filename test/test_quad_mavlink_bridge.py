@@ -26,7 +26,7 @@ from harness import RosGraph, wait_until
 import numpy as np
 from pymavlink import mavutil
 from quad_interfaces.msg import LinkStatus, MotorCommand, RcChannels, VslamStatus
-from quad_mavlink_bridge.fake_autopilot import FakeAutopilot, FakeState, mav
+from quad_mavlink_bridge.fake_autopilot import ARDUPILOT_BOOT_TEXT, FakeAutopilot, FakeState, mav
 from rcl_interfaces.msg import Log
 from rclpy.qos import DurabilityPolicy, qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
 from scipy.spatial.transform import Rotation
@@ -333,6 +333,19 @@ def test_udp_streams_values_vision_ground_and_arm(tmp_path):
             # Nothing observable follows a dropped ground message (LinkStatus has no counter
             # of them), so watch: the reader would forward it within one select pass (20 ms).
             assert not wait_until(lambda: len(fake.messages('COMMAND_LONG')) > n_cmd, 0.5)
+            # Garbage datagrams on the ground socket: counted, one per datagram, apart from
+            # the autopilot link's counter; a datagram ending in an unfinished frame does not
+            # swallow the valid command after it (dropped, like the one above: counted).
+            s0 = last(c['status'])
+            for junk in (b'garbage', bytes(range(256)), b'\xfd\x20half a frame'):
+                ground.conn.write(junk)
+            ground.send_command()
+            assert c['status'].wait_for(1, timeout=5.0, predicate=lambda s: (
+                s.ground_packets_undecodable >= s0.ground_packets_undecodable + 3))
+            st = last(c['status'])
+            assert st.ground_packets_undecodable == s0.ground_packets_undecodable + 3, st
+            assert st.packets_undecodable == s0.packets_undecodable
+            assert not wait_until(lambda: len(fake.messages('COMMAND_LONG')) > n_cmd, 0.3)
             # No plain pose got through while pose_cov flowed (checked again now, seconds
             # later, in case one was handled after the marker).
             assert not [m for _, m in fake.messages('VISION_POSITION_ESTIMATE')[n0:]
@@ -431,7 +444,8 @@ def test_tcp_setpoints_mode_origin_mocap_statustext_and_reconnect(tmp_path):
     from std_srvs.srv import Trigger
     with RosGraph(tmp_path) as g:
         c = collect_all(g)
-        fake = FakeAutopilot('tcpin:127.0.0.1:14626').start()
+        # (like ArduCopter SITL: its boot banner on SERIAL0 before MAVLink)
+        fake = FakeAutopilot('tcpin:127.0.0.1:14626', boot_text=ARDUPILOT_BOOT_TEXT).start()
         bridge = g.start('quad_mavlink_bridge', 'bridge_node', params=dict(
             BASE_PARAMS, connection_url='tcp:127.0.0.1:14626',
             vision_message='att_pos_mocap', mode='ALT_HOLD', rc_override_enabled=True,
@@ -445,6 +459,12 @@ def test_tcp_setpoints_mode_origin_mocap_statustext_and_reconnect(tmp_path):
             assert wait_until(lambda: set(requested(fake)) >= set(want), 10)
             assert requested(fake) == want
             check_values(c, fake.state)
+            # The banner is logged as text and counted as undecodable input: 2 runs (before
+            # and after the first frames), not the 24 BAD_DATA pymavlink makes of it.
+            assert wait_until(lambda: logged(c['log'], 'Init ArduCopter V4.7.0-dev'), 5)
+            assert c['status'].wait_for(1, predicate=lambda s: s.packets_undecodable >= 1)
+            n_bad = last(c['status']).packets_undecodable
+            assert 1 <= n_bad <= 3, n_bad
             # STATUSTEXT -> ROS log at the matching severity.
             fake._send('statustext', mav.MAV_SEVERITY_WARNING, b'PreArm: fake check')
             assert wait_until(lambda: logged(c['log'], 'autopilot: PreArm: fake check'), 5)
@@ -486,6 +506,7 @@ def test_tcp_setpoints_mode_origin_mocap_statustext_and_reconnect(tmp_path):
             pub_t = g.publisher('/bridge_node/thrust_target', Float32)
             for p in (pub_rc, pub_q, pub_t):
                 assert g.wait_for_subscriber(p)
+            c['rc'].clear()
             for _ in range(15):
                 rc = RcChannels()
                 rc.header.stamp = g.node.get_clock().now().to_msg()
@@ -509,6 +530,13 @@ def test_tcp_setpoints_mode_origin_mocap_statustext_and_reconnect(tmp_path):
             ov = fake.messages('RC_CHANNELS_OVERRIDE')
             active = [m for _, m in ov if m.chan1_raw != 0]
             assert len(active) >= 8
+            # Sent as the GCS (255, ArduPilot's SYSID_MYGCS): the fake, like ArduPilot, took
+            # them and showed them in RC_CHANNELS (throttle 1100 -> 1300 us) -> /rc/in.
+            assert {m.get_srcSystem() for _, m in ov} == {255}
+            assert fake.overrides_ignored == 0
+            with c['rc']._cond:
+                thr = [m.channels_us[2] for m in c['rc'].msgs]
+            assert 1300 in thr and thr[-1] == 1100, thr
             a = active[-1]
             assert (a.chan1_raw, a.chan2_raw, a.chan3_raw, a.chan4_raw, a.chan5_raw,
                     a.chan6_raw) == (1500, 65535, 1300, 65535, 1900, 65535)
@@ -530,11 +558,17 @@ def test_tcp_setpoints_mode_origin_mocap_statustext_and_reconnect(tmp_path):
             fake.stop()
             assert c['status'].wait_for(1, timeout=5.0, predicate=lambda s: not s.connected)
             assert wait_until(lambda: logged(c['log'], 'cannot open tcp:', Log.WARN), 5)
-            fake = FakeAutopilot('tcpin:127.0.0.1:14626').start()
+            n_bad = last(c['status']).packets_undecodable
+            fake = FakeAutopilot('tcpin:127.0.0.1:14626', boot_text=ARDUPILOT_BOOT_TEXT).start()
             c['imu'].clear()
             assert wait_until(lambda: set(requested(fake)) >= set(want), 10)
             assert c['imu'].wait_for(20, timeout=5.0)
             check_values(c, fake.state)
+            # Issue 14: "packets_undecodable 0 -> 24 across a reconnect" was this banner of
+            # the restarted autopilot; now a run or two, and logged as text again.
+            assert wait_until(lambda: len(logged(c['log'], 'Init ArduCopter')) >= 2, 5)
+            assert c['status'].wait_for(1, predicate=lambda s: s.packets_undecodable > n_bad)
+            assert last(c['status']).packets_undecodable - n_bad <= 3
             assert logged(c['log'], 'TCP peer closed', Log.WARN)  # (logged before 'cannot open')
             g.assert_running(bridge)
         finally:

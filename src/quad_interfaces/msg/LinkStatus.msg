@@ -23,9 +23,13 @@ string mode
 # Time since the last valid heartbeat from the autopilot [s].
 float32 seconds_since_heartbeat
 
-# Packets received, lost (sequence gaps) and undecodable (CRC / framing errors) [count].
+# Packets received and lost (sequence gaps) from the autopilot [count].
 uint32 packets_received
 uint32 packets_lost
+# Runs of undecodable input from the autopilot: garbage bytes, text (ArduPilot writes its boot
+# banner to SERIAL0 before MAVLink starts, so a (re)connect to a booting autopilot shows one),
+# CRC-failed or malformed frames; consecutive ones with no valid frame between them count once
+# (on UDP: once per datagram) [count].
 uint32 packets_undecodable
 # Frames dropped because they came from another system id [count].
 uint32 packets_foreign
@@ -33,8 +37,12 @@ uint32 packets_foreign
 uint32 packets_unknown
 # Unsigned or wrongly signed frames dropped while signing is enabled [count].
 uint32 packets_rejected_signature
+# Undecodable input on the ground link, dropped, counted like packets_undecodable: one per UDP
+# datagram holding bytes that are not a valid frame, one per run on a serial / TCP link [count].
+uint32 ground_packets_undecodable
 
-# Autopilot reboots detected from its boot time going backwards [count].
+# Autopilot reboots detected from its boot time really going back (consecutive samples far
+# behind the newest); a clock stall or a burst is never counted as one [count].
 uint32 reboots
 
 # MAVLink 2 message signing active on the link.

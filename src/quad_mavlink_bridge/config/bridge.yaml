@@ -17,6 +17,9 @@
 # while published) -> VISION_POSITION_ESTIMATE or ATT_POS_MOCAP, reset_counter =
 # /vslam/status.reset_count mod 256. Setpoints: sent at setpoint_rate, stopped at once (RC
 # override released) when the link drops or the source is older than setpoint_timeout.
+# RC override: ArduPilot drops RC_CHANNELS_OVERRIDE (and MANUAL_CONTROL) from any system id but
+# SYSID_MYGCS (MAV_GCS_SYSID since 4.6, default 255), silently: the bridge sends them as
+# gcs_system_id, everything else as source_system.
 /bridge_node:
   ros__parameters:
     connection_url: 'udpin:0.0.0.0:14550'  # pymavlink connection: /dev/ttyUSB0 (serial/XBee), udpin:host:port, udpout:host:port, tcp:host:port
@@ -25,6 +28,7 @@
     target_component: 1  # autopilot component id
     source_system: 0  # our system id; 0 = the autopilot's
     source_component: 191  # our component id (191 = MAV_COMP_ID_ONBOARD_COMPUTER)
+    gcs_system_id: 255  # sender system id of RC_CHANNELS_OVERRIDE: ArduPilot takes overrides only from SYSID_MYGCS (MAV_GCS_SYSID since 4.6), 255 by default
     heartbeat_timeout: 3.0  # watchdog timeout [s]
     reconnect_max: 4.0  # reconnect back-off cap [s]
     imu_message: raw_imu  # IMU source message: raw_imu or scaled_imu

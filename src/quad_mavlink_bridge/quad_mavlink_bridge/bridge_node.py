@@ -8,7 +8,8 @@ Autopilot -> ROS (published from the MAVLink reader thread, right after parsing)
 ROS -> autopilot:
   /vslam/pose (or /vslam/pose_cov while it is published) -> VISION_POSITION_ESTIMATE or
   ATT_POS_MOCAP, reset counter from /vslam/status.reset_count;
-  optional ~/rc_override -> RC_CHANNELS_OVERRIDE, ~/attitude_target + ~/thrust_target ->
+  optional ~/rc_override -> RC_CHANNELS_OVERRIDE (sent as system gcs_system_id: ArduPilot
+  takes overrides only from SYSID_MYGCS), ~/attitude_target + ~/thrust_target ->
   SET_ATTITUDE_TARGET (both off by default, stopped at once when stale);
   ~/arm (std_srvs/SetBool) and ~/set_mode (std_srvs/Trigger, mode from parameter 'mode').
 """
@@ -131,7 +132,8 @@ class BridgeNode(Node):
         return LinkConfig(
             url=p['connection_url'], baud=p['baud'], target_system=p['target_system'],
             target_component=p['target_component'], source_system=p['source_system'],
-            source_component=p['source_component'], heartbeat_timeout=p['heartbeat_timeout'],
+            source_component=p['source_component'], gcs_system_id=p['gcs_system_id'],
+            heartbeat_timeout=p['heartbeat_timeout'],
             reconnect_max=p['reconnect_max'], stream_rates=rates,
             stream_retry=p['stream_retry'], signing_key=key,
             signing_link_id=p['signing_link_id'], ground_url=p['ground_url'],
@@ -323,8 +325,8 @@ class BridgeNode(Node):
     def _stop_setpoints(self, why):
         if self._rc_override_active:
             self._rc_override_active = False
-            self.link.send('rc_channels_override', self.link.system_id or 0,
-                           self.p['target_component'], *([0] * 8), *([0] * 10))
+            self.link.send_as_gcs('rc_channels_override', self.link.system_id or 0,
+                                  self.p['target_component'], *([0] * 8), *([0] * 10))
             self.get_logger().warning(f'RC override released ({why})')
 
     def _send_setpoints(self):
@@ -333,8 +335,8 @@ class BridgeNode(Node):
         if self.p['rc_override_enabled']:
             if connected and self._fresh(self._rc_override, now):
                 vals = cv.rc_override_values(self._rc_override[0].channels_us)
-                self.link.send('rc_channels_override', self.link.system_id or 0,
-                               self.p['target_component'], *vals)
+                self.link.send_as_gcs('rc_channels_override', self.link.system_id or 0,
+                                      self.p['target_component'], *vals)
                 self._rc_override_active = True
             else:
                 self._stop_setpoints('stale source' if connected else 'link lost')

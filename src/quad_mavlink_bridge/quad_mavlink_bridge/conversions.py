@@ -253,6 +253,7 @@ def fill_link_status(msg, stamp, st, now):
     msg.packets_foreign = st.foreign & u32
     msg.packets_unknown = st.unknown & u32
     msg.packets_rejected_signature = st.rejected_signature & u32
+    msg.ground_packets_undecodable = st.ground_undecodable & u32
     msg.reboots = st.reboots & u32
     msg.signing_enabled = st.signing_enabled
     return msg

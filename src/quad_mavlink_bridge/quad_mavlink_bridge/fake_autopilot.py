@@ -8,7 +8,12 @@ Also the `fake_autopilot` executable, for trying bridge_node without a vehicle:
 It behaves like ArduPilot towards a companion computer: sends only HEARTBEAT (1 Hz) until a
 stream is asked for with MAV_CMD_SET_MESSAGE_INTERVAL, then streams it at that rate; acks
 commands; arms/disarms and changes mode on command; accepts SET_GPS_GLOBAL_ORIGIN and then
-reports it in GLOBAL_POSITION_INT; records every message it receives (with receive time).
+reports it in GLOBAL_POSITION_INT; takes RC_CHANNELS_OVERRIDE only from its GCS system id
+(`gcs_sysid`, ArduPilot's SYSID_MYGCS, 255) and shows the overridden channels in RC_CHANNELS
+until released or `override_timeout` (RC_OVERRIDE_TIME, 3 s) old, ignoring (and counting)
+overrides from any other system id; with `boot_text`, writes that text on the link before
+any MAVLink, as ArduPilot writes its boot banner to SERIAL0; records every message it
+receives (with receive time).
 
 The values it streams are fixed and known (see `FakeState`), so a test can check the
 conversions end to end. With `encode_sequence` it encodes a per-stream counter in one field
@@ -37,6 +42,12 @@ mav = mavutil.mavlink
 SEQ_MOD = 30000  # sequence counter wraps here (RAW_IMU.xmag is int16)
 ROLL_SEQ_STEP = 1e-4  # [rad] per count when the sequence is encoded in ATTITUDE.roll
 MAX_BACKLOG = 0.25  # [s] stream ticks later than this are dropped, not sent in a burst
+GCS_SYSID = 255  # ArduPilot SYSID_MYGCS (MAV_GCS_SYSID) default
+# What ArduCopter SITL V4.7.0-dev writes on SERIAL0 at boot (its console), before and
+# between its first MAVLink frames: 24 BAD_DATA for pymavlink reading a TCP link.
+ARDUPILOT_BOOT_TEXT = (b'\n\nInit ArduCopter V4.7.0-dev (90700977)\n\nFree RAM: 524288\n'
+                       b'Booting 0/0\nFirmware change: erasing EEPROM...\ndone.\n'
+                       b'0 0 0 AP_Logger_File: buffer size=204800\nInit Gyro**\n')
 
 
 def _rc_us(roll, pitch, throttle, yaw, source, shutdown, *rest):
@@ -93,10 +104,17 @@ class FdLink(mavutil.mavfile):
 
 class FakeAutopilot:
     def __init__(self, url, sysid=1, compid=1, baud=115200, signing_key=None,
-                 encode_sequence=False, state=None, streams=None):
+                 encode_sequence=False, state=None, streams=None, gcs_sysid=GCS_SYSID,
+                 override_timeout=3.0, boot_text=None):
         self.url = url
         self.sysid = sysid
         self.compid = compid
+        self.gcs_sysid = gcs_sysid
+        self.override_timeout = override_timeout  # [s] ArduPilot RC_OVERRIDE_TIME
+        self.boot_text = boot_text
+        self._boot_text_sent = False
+        self.rc_override = {}  # channel index (0-based) -> (us, wall time set)
+        self.overrides_ignored = 0  # [count] RC_CHANNELS_OVERRIDE from other system ids
         self.baud = baud
         self.signing_key = signing_key
         self.encode_sequence = encode_sequence
@@ -171,10 +189,17 @@ class FakeAutopilot:
             return list(self.received.get(mtype, []))
 
     # -- loop -----------------------------------------------------------------------------------
+    def _link_up(self):
+        """The link can carry bytes (a TCP server: once a client is connected)."""
+        return not isinstance(self.conn, mavutil.mavtcpin) or self.conn.port is not None
+
     def _run(self):
         next_hb = 0.0
         while not self._stop.is_set():
             now = time.time()
+            if self.boot_text and not self._boot_text_sent and self._link_up():
+                self._boot_text_sent = True
+                self.write_raw(self.boot_text)
             if now >= next_hb:
                 next_hb = now + 1.0
                 self._send_heartbeat()
@@ -226,6 +251,36 @@ class FakeAutopilot:
                            self.boot_us())
             elif mtype == 'SET_MODE':
                 self.custom_mode = m.custom_mode
+            elif mtype == 'RC_CHANNELS_OVERRIDE':
+                self._rc_override(m, t)
+
+    def _rc_override(self, m, t):
+        if m.get_srcSystem() != self.gcs_sysid:
+            # ArduPilot: "Only accept control from our gcs", silently.
+            self.overrides_ignored += 1
+            return
+        with self._lock:
+            for i in range(18):
+                v = getattr(m, f'chan{i + 1}_raw')
+                if i < 8:
+                    release, ignore = v == 0, v == 65535
+                else:
+                    release, ignore = v == 65534, v in (0, 65535)
+                if release:
+                    self.rc_override.pop(i, None)
+                elif not ignore:
+                    self.rc_override[i] = (v, t)
+
+    def rc_channels(self, now=None):
+        """RC_CHANNELS chan1..18 [us] as reported: the radio's, overridden where overrides
+        younger than override_timeout are in force."""
+        now = now or time.time()
+        ch = list(self.state.rc_us) + [65535] * (18 - len(self.state.rc_us))
+        with self._lock:
+            for i, (v, t) in list(self.rc_override.items()):
+                if now - t <= self.override_timeout:
+                    ch[i] = v
+        return ch
 
     def _command(self, m):
         result = mav.MAV_RESULT_ACCEPTED
@@ -287,7 +342,7 @@ class FakeAutopilot:
         elif mid == mav.MAVLINK_MSG_ID_SCALED_PRESSURE:
             self._send('scaled_pressure', t_ms, st.press_hpa, 0.0, 2500)
         elif mid == mav.MAVLINK_MSG_ID_RC_CHANNELS:
-            ch = list(st.rc_us) + [65535] * (18 - len(st.rc_us))
+            ch = self.rc_channels()
             self._send('rc_channels', t_ms, len(st.rc_us), *ch, 200)
         elif mid == mav.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW:
             sv = list(st.servo_us) + [0] * (8 - len(st.servo_us))
@@ -313,6 +368,11 @@ def main(argv=None):
     ap.add_argument('--compid', type=int, default=1, help='component id (default 1)')
     ap.add_argument('--baud', type=int, default=115200, help='serial baud rate [bit/s]')
     ap.add_argument('--signing-key-file', help='32-byte MAVLink 2 signing key (raw or hex)')
+    ap.add_argument('--gcs-sysid', type=int, default=GCS_SYSID,
+                    help='system id whose RC_CHANNELS_OVERRIDE is accepted (ArduPilot '
+                         'SYSID_MYGCS; default 255)')
+    ap.add_argument('--boot-text', action='store_true',
+                    help="write ArduPilot's boot banner (text) on the link before MAVLink")
     ap.add_argument('--duration', type=float, default=0.0,
                     help='stop after this many seconds (default 0: run until stopped)')
     args = ap.parse_args(argv)
@@ -326,7 +386,8 @@ def main(argv=None):
             return 2
     try:
         fake = FakeAutopilot(args.url, sysid=args.sysid, compid=args.compid, baud=args.baud,
-                             signing_key=key).start()
+                             signing_key=key, gcs_sysid=args.gcs_sysid,
+                             boot_text=ARDUPILOT_BOOT_TEXT if args.boot_text else None).start()
     except Exception as e:  # noqa: BLE001 - any open failure: one line, not a traceback
         print(f'fake_autopilot: cannot open {args.url}: {e}', file=sys.stderr)
         return 2

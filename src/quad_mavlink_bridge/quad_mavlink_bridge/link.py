@@ -12,9 +12,21 @@ Sending from other threads (vision estimates, setpoints, commands) goes through 
 serialised by a lock.
 
 Bad input: bytes that are not MAVLink, CRC errors and truncated frames come out of pymavlink
-(robust parsing) as BAD_DATA and are counted; when signing is on, unsigned or wrongly signed
-frames are rejected by pymavlink and counted separately; frames from system ids other than
-the autopilot's are counted and dropped; unknown message ids are counted and dropped.
+(robust parsing) as BAD_DATA, several per garbage run (a stream link is read in pieces of
+the size the parser asks for, each piece of garbage is one BAD_DATA): `BadInput` counts one
+per run of undecodable input between two valid frames, and logs a run that is plain text
+(ArduPilot writes its boot banner, "Init ArduCopter V4.7.0-dev ...", to SERIAL0 before
+MAVLink starts: that text, not a stale parser buffer, is what a reconnect to a restarted SITL
+shows; every (re)open makes a new connection with an empty parser). When signing is on,
+unsigned or wrongly signed frames are rejected by pymavlink and counted separately; frames
+from system ids other than the autopilot's are counted and dropped; unknown message ids are
+counted and dropped. On UDP every datagram starts a new run (one count per bad datagram).
+The ground link's undecodable input is counted on its own, the same way.
+
+Sender ids: our own messages go out as `source_system` (0 = the autopilot's, as a companion
+computer's do), but ArduPilot takes RC_CHANNELS_OVERRIDE (and MANUAL_CONTROL) only from its
+GCS, the system id in SYSID_MYGCS (MAV_GCS_SYSID since 4.6; 255 by default), and drops the
+others silently: `send_as_gcs()` sends them as `gcs_system_id`.
 """
 import dataclasses
 import os
@@ -27,7 +39,7 @@ os.environ.setdefault('MAVLINK20', '1')  # MAVLink 2 framing (must precede the i
 
 from pymavlink import mavutil  # noqa: E402
 
-from .timesync import TimeSync  # noqa: E402
+from .timesync import REBOOT, STEP, TimeSync  # noqa: E402
 
 DIALECT = 'ardupilotmega'
 mavutil.set_dialect(DIALECT)
@@ -45,6 +57,8 @@ STREAM_IDS = {
 }
 
 SIGNATURE_REJECTED = 'Invalid signature'
+TEXT_BYTES = frozenset(range(0x20, 0x7F)) | {0x09, 0x0A, 0x0D}
+MAX_TEXT_LOGS = 5  # text runs logged per connection
 UNIX_EPOCH_USEC = 1e15  # [us] time_usec above this is UNIX time, not time since boot
 
 
@@ -64,6 +78,44 @@ def load_signing_key(path):
     return key
 
 
+class BadInput:
+    """Runs of undecodable input on one link: consecutive BAD_DATA, with no valid frame
+    between them, are one run (counted once); a run that is plain text is kept for the log.
+    """
+
+    def __init__(self, keep=240):
+        self.runs = 0  # [count] runs started
+        self.bytes = 0  # [count] undecodable bytes
+        self._keep = keep
+        self._in_run = False
+        self._head = bytearray()  # first `keep` bytes of the current run
+        self._text = True  # current run is printable text so far
+
+    def bad(self, data):
+        """One BAD_DATA with its bytes; True when it starts a new run."""
+        data = bytes(data or b'')
+        self.bytes += len(data)
+        started = not self._in_run
+        if started:
+            self.runs += 1
+            self._in_run = True
+            self._head.clear()
+            self._text = True
+        if len(self._head) < self._keep:
+            self._head += data[:self._keep - len(self._head)]
+        self._text = self._text and all(b in TEXT_BYTES for b in data)
+        return started
+
+    def end(self):
+        """End the current run (a valid frame, a new datagram, a reconnect); its text if the
+        run was plain text (at least one word), else None."""
+        if not self._in_run:
+            return None
+        self._in_run = False
+        text = self._head.decode('ascii', 'replace').strip()
+        return text if self._text and len(text) >= 4 else None
+
+
 @dataclasses.dataclass
 class LinkConfig:
     url: str  # pymavlink connection string: /dev/ttyUSB0, udpin:host:port, tcp:host:port
@@ -72,6 +124,7 @@ class LinkConfig:
     target_component: int = 1  # autopilot component id (MAV_COMP_ID_AUTOPILOT1)
     source_system: int = 0  # our system id; 0 = the autopilot's
     source_component: int = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER  # our component id
+    gcs_system_id: int = 255  # sender id of GCS-role messages (ArduPilot SYSID_MYGCS)
     heartbeat_period: float = 1.0  # [s] our HEARTBEAT period
     heartbeat_timeout: float = 3.0  # [s] watchdog: no autopilot heartbeat for this long
     reconnect_min: float = 0.25  # [s] first back-off after a failed open / lost device
@@ -99,7 +152,7 @@ class LinkState:
     last_heartbeat: float = None  # [s, monotonic]
     received: int = 0  # [count] valid messages from the autopilot
     lost: int = 0  # [count] sequence gaps from the autopilot
-    undecodable: int = 0  # [count] BAD_DATA events (garbage runs, CRC, framing)
+    undecodable: int = 0  # [count] runs of undecodable input (garbage, text, CRC, framing)
     rejected_signature: int = 0  # [count] unsigned / wrongly signed frames dropped
     foreign: int = 0  # [count] messages from other system ids, dropped
     unknown: int = 0  # [count] frames with unknown message ids, dropped
@@ -107,6 +160,8 @@ class LinkState:
     reboots: int = 0  # [count] autopilot reboots detected from its boot time
     ground_forwarded: int = 0  # [count] autopilot messages sent to the ground link
     ground_dropped: int = 0  # [count] ground messages not forwarded to the autopilot
+    ground_undecodable: int = 0  # [count] undecodable ground datagrams (UDP) / runs (stream)
+    clock_steps: int = 0  # [count] autopilot clock steps (stall, unseen reboot) re-anchored
     signing_enabled: bool = False
 
     def seconds_since_heartbeat(self, now):
@@ -131,6 +186,47 @@ def _forget_udp_peers(conn):
 
 def _is_tcp(conn):
     return isinstance(conn, mavutil.mavtcp)
+
+
+def _is_datagram(conn):
+    return isinstance(conn, mavutil.mavudp)
+
+
+def recv_msg(conn):
+    """conn.recv_msg(), except that on a UDP link a datagram never continues a frame begun in
+    the previous one: MAVLink frames do not span datagrams, so the unfinished bytes a garbage
+    datagram leaves in the parser (a stray 0xFD) are dropped as BAD_DATA of that datagram
+    instead of swallowing the valid frames of the next. Returns (message or None, True if a
+    new datagram was read)."""
+    if not _is_datagram(conn):
+        return conn.recv_msg(), False
+    parser = conn.mav
+    conn.pre_message()
+    pending = getattr(conn, '_quad_datagram_pending', False)  # read, not parsed yet
+    conn._quad_datagram_pending = False
+    m = parser.parse_char(b'')  # frames left from the last datagram first
+    if m is not None:
+        conn.post_message(m)
+        return m, pending
+    if pending:
+        return None, True
+    data = conn.recv()
+    if not data:
+        return None, False
+    if conn.first_byte:
+        conn.auto_mavlink_version(data)
+        parser = conn.mav
+    if parser.buf_len() > 0:
+        rest = bytes(parser.buf[parser.buf_index:])
+        parser.buf, parser.buf_index = bytearray(), 0
+        parser.expected_length = mavlink.HEADER_LEN_V1 + 2
+        parser.buf.extend(data)
+        conn._quad_datagram_pending = True
+        return mavlink.MAVLink_bad_data(rest, 'unfinished frame at the end of a datagram'), False
+    m = parser.parse_char(data)
+    if m is not None:
+        conn.post_message(m)
+    return m, True
 
 
 class MavLink:
@@ -162,6 +258,9 @@ class MavLink:
         self._pending_streams = {}  # msg id -> last request time (monotonic) or None
         self._open_errors_logged = set()
         self._handler_errors = set()
+        self._bad = BadInput()
+        self._ground_bad = BadInput()
+        self._text_logs = 0
 
     # -- public API --------------------------------------------------------------------------
     def start(self):
@@ -200,6 +299,25 @@ class MavLink:
             except (OSError, socket.error) as e:
                 self.log('warn', f'send {name} failed: {e}')
                 return False
+
+    def send_as_gcs(self, name, *args, **kwargs):
+        """Like send(), with `gcs_system_id` as the sender's system id (ArduPilot accepts
+        RC_CHANNELS_OVERRIDE and MANUAL_CONTROL only from SYSID_MYGCS)."""
+        with self._send_lock:
+            conn = self._conn
+            if conn is None:
+                return False
+            mav = conn.mav
+            own = mav.srcSystem
+            mav.srcSystem = self.cfg.gcs_system_id
+            try:
+                getattr(mav, name + '_send')(*args, **kwargs)
+                return True
+            except (OSError, socket.error) as e:
+                self.log('warn', f'send {name} failed: {e}')
+                return False
+            finally:
+                mav.srcSystem = own
 
     def command_long(self, command, *params):
         p = list(params) + [0.0] * (7 - len(params))
@@ -282,6 +400,10 @@ class MavLink:
         self._backoff = self.cfg.reconnect_min
         self._open_errors_logged.clear()
         self._last_seq.clear()
+        self._end_bad_run()  # (the new connection has a new, empty parser)
+        self._text_logs = 0
+        with self._sync_lock:
+            self.sync.restart()  # the peer may be a restarted autopilot: re-learn the offset
         self._pending_streams = {}
         self.request_streams()
         self._next_heartbeat = 0.0
@@ -308,6 +430,7 @@ class MavLink:
             conn, self._conn = self._conn, None
         if conn is None:
             return
+        self._end_bad_run()
         try:
             conn.close()
         except Exception:  # noqa: BLE001
@@ -339,7 +462,9 @@ class MavLink:
                 except BlockingIOError:
                     return
             for _ in range(500):  # bounded, so the service tasks still run under a flood
-                msg = conn.recv_msg()
+                msg, new_datagram = recv_msg(conn)
+                if new_datagram:
+                    self._end_bad_run()  # on UDP, every datagram is a run of its own
                 if msg is None:
                     break
                 self._handle(msg, self.ros_clock())  # receive time of this very message
@@ -355,11 +480,17 @@ class MavLink:
         g = self._ground
         try:
             for _ in range(200):
-                msg = g.recv_msg()
+                msg, new_datagram = recv_msg(g)
+                if new_datagram:
+                    self._ground_bad.end()  # a new datagram: a new run
                 if msg is None:
                     break
                 if msg.get_type() == 'BAD_DATA':
+                    if self._ground_bad.bad(msg.get_msgbuf()):
+                        with self._state_lock:
+                            self._state.ground_undecodable += 1
                     continue
+                self._ground_bad.end()
                 if self.cfg.forward_ground_to_autopilot and self._conn is not None:
                     with self._send_lock:
                         if self._conn is not None:
@@ -376,16 +507,27 @@ class MavLink:
             self._ground = None
             self._ground_next_open = time.monotonic() + self._ground_backoff
 
+    def _end_bad_run(self):
+        text = self._bad.end()
+        if text is not None and self._text_logs < MAX_TEXT_LOGS:
+            self._text_logs += 1
+            more = '' if self._text_logs < MAX_TEXT_LOGS else ' (no more of these logged)'
+            self.log('info', f'text on the autopilot link, not MAVLink (console output, e.g. '
+                     f'its boot banner; counted as undecodable): {text[:200]!r}{more}')
+
     def _handle(self, msg, rx):
         mtype = msg.get_type()
         if mtype == 'BAD_DATA':
             reason = getattr(msg, 'reason', '')
-            with self._state_lock:
-                if SIGNATURE_REJECTED in str(reason):
+            if SIGNATURE_REJECTED in str(reason):
+                with self._state_lock:
                     self._state.rejected_signature += 1
-                else:
+                return
+            if self._bad.bad(msg.get_msgbuf()):
+                with self._state_lock:
                     self._state.undecodable += 1
             return
+        self._end_bad_run()
         if msg.get_msgId() < 0 or mtype.startswith('UNKNOWN'):
             with self._state_lock:
                 self._state.unknown += 1
@@ -447,15 +589,22 @@ class MavLink:
         if boot is None:
             return rx
         with self._sync_lock:
-            rebooted = self.sync.update(boot, rx)
+            event = self.sync.update(boot, rx)
             stamp = self.sync.to_ros(boot, rx)
-        if rebooted:
+            step = self.sync.last_step
+        if event == REBOOT:
             with self._state_lock:
                 self._state.reboots += 1
-            self.log('warn', 'autopilot reboot detected (boot time went back); '
-                     're-requesting streams')
+            self.log('warn', f'autopilot reboot detected: its boot time went back to '
+                     f'{boot:.3f} s ({msg.get_type()}); re-requesting streams')
             self.request_streams()
             self.on_event('reboot', boot)
+        elif event == STEP:
+            with self._state_lock:
+                self._state.clock_steps += 1
+            self.log('warn', f'autopilot clock fell {step:.2f} s behind the time sync and '
+                     'stayed there (a stalled autopilot, or a reboot unseen during an outage); '
+                     'time sync re-anchored (not counted as a reboot)')
         return stamp
 
     def to_boot(self, ros_time):
@@ -480,6 +629,8 @@ class MavLink:
             s.last_heartbeat = now
             changed = new != old
         if not was_connected:
+            with self._sync_lock:
+                self.sync.restart()  # after a silence the clock may be another boot's
             self.log('info', f'autopilot {hb.get_srcSystem()}/{hb.get_srcComponent()} '
                      'heartbeat received')
             self.request_streams()

@@ -27,6 +27,9 @@ BRIDGE_NODE = (
     Param('source_system', 0, "our system id; 0 = the autopilot's", '', (0, 255)),
     Param('source_component', MAV_COMP_ID_ONBOARD_COMPUTER,
           'our component id (191 = MAV_COMP_ID_ONBOARD_COMPUTER)', '', (1, 255)),
+    Param('gcs_system_id', 255,
+          'sender system id of RC_CHANNELS_OVERRIDE: ArduPilot takes overrides only from '
+          'SYSID_MYGCS (MAV_GCS_SYSID since 4.6), 255 by default', '', (1, 255)),
     Param('heartbeat_timeout', 3.0, 'watchdog timeout', 's', (0.5, 60.0)),
     Param('reconnect_max', 4.0, 'reconnect back-off cap', 's', (0.1, 60.0)),
     # -- streams requested with MAV_CMD_SET_MESSAGE_INTERVAL
@@ -97,7 +100,10 @@ frames are counted and dropped. Ground link: every autopilot message is forwarde
 nothing comes back unless forward_ground_to_autopilot. Vision: /vslam/pose (or /vslam/pose_cov
 while published) -> VISION_POSITION_ESTIMATE or ATT_POS_MOCAP, reset_counter =
 /vslam/status.reset_count mod 256. Setpoints: sent at setpoint_rate, stopped at once (RC
-override released) when the link drops or the source is older than setpoint_timeout."""
+override released) when the link drops or the source is older than setpoint_timeout.
+RC override: ArduPilot drops RC_CHANNELS_OVERRIDE (and MANUAL_CONTROL) from any system id but
+SYSID_MYGCS (MAV_GCS_SYSID since 4.6, default 255), silently: the bridge sends them as
+gcs_system_id, everything else as source_system."""
 
 
 def problems(p):

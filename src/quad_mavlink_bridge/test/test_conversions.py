@@ -170,10 +170,11 @@ def test_link_status_counters_wrap_to_uint32():
     st = types.SimpleNamespace(
         connected=True, system_id=1, component_id=1, autopilot=3, vehicle_type=2, armed=False,
         mode='STABILIZE', received=2**32 + 5, lost=1, undecodable=2, foreign=3, unknown=4,
-        rejected_signature=5, reboots=6, signing_enabled=True,
+        rejected_signature=5, reboots=6, signing_enabled=True, ground_undecodable=2**32 + 7,
         seconds_since_heartbeat=lambda now: now - 10.0)
     msg = cv.fill_link_status(types.SimpleNamespace(header=types.SimpleNamespace()), 'stamp',
                               st, 12.5)
     assert msg.header.stamp == 'stamp' and msg.connected and msg.mode == 'STABILIZE'
     assert msg.packets_received == 5 and msg.reboots == 6
+    assert msg.ground_packets_undecodable == 7
     assert msg.seconds_since_heartbeat == 2.5

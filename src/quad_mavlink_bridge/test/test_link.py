@@ -118,3 +118,95 @@ def test_fake_autopilot_executable(tmp_path, capsys):
     (tmp_path / 'bad.key').write_text('not a key')
     assert fake_autopilot.main(['--signing-key-file', str(tmp_path / 'bad.key')]) == 2
     assert 'must hold 32 raw bytes' in capsys.readouterr().err
+
+
+def test_garbage_and_text_runs_count_once_and_text_is_logged():
+    # ArduCopter's boot banner on SERIAL0 (read in pieces, here byte by byte), MAVLink,
+    # more console text, MAVLink: two runs, not one BAD_DATA per piece.
+    logs = []
+    link = MavLink(LinkConfig(url='udpin:127.0.0.1:0'), logger=lambda lv, t: logs.append(
+        (lv, t)))
+    banner = fake_autopilot.ARDUPILOT_BOOT_TEXT
+    msgs = _feed(link, banner + _heartbeat() + b'Init Gyro**\n' + _frames(seqs=(0, 1)))
+    assert sum(m.get_type() == 'BAD_DATA' for m in msgs) > 20  # what pymavlink reports
+    st = link.state()
+    assert st.undecodable == 2 and st.received == 3
+    texts = [t for lv, t in logs if 'text on the autopilot link' in t]
+    assert len(texts) == 2 and 'Init ArduCopter V4.7.0-dev' in texts[0]
+    assert 'Init Gyro**' in texts[1]
+    # Binary garbage is counted, not logged; a CRC-failed frame between valid ones counts.
+    bad = bytearray(_frames(seqs=(5,)))
+    bad[-1] ^= 0x55
+    _feed(link, bytes(range(1, 60)) + _frames(seqs=(2,)) + bytes(bad) + _frames(seqs=(3,)))
+    assert link.state().undecodable == 4
+    assert len([t for lv, t in logs if 'text on the autopilot link' in t]) == 2
+
+
+def test_overrides_go_out_as_the_gcs_system_id():
+    sent = []
+
+    class Wire:
+        def write(self, buf):
+            sent.append(bytes(buf))
+
+    class Conn:
+        def __init__(self):
+            self.mav = mavlink.MAVLink(Wire(), srcSystem=1, srcComponent=191)
+
+    link = MavLink(LinkConfig(url='udpin:127.0.0.1:0'))  # gcs_system_id 255 by default
+    link._conn = Conn()
+    assert link.send_as_gcs('rc_channels_override', 1, 1, *([1500] * 8), *([65535] * 10))
+    assert link.send('heartbeat', mavlink.MAV_TYPE_ONBOARD_CONTROLLER,
+                     mavlink.MAV_AUTOPILOT_INVALID, 0, 0, mavlink.MAV_STATE_ACTIVE)
+    parser = mavlink.MAVLink(None)
+    got = [parser.parse_buffer(b)[0] for b in sent]
+    assert [(m.get_type(), m.get_srcSystem(), m.get_srcComponent()) for m in got] == [
+        ('RC_CHANNELS_OVERRIDE', 255, 191), ('HEARTBEAT', 1, 191)]
+
+
+def test_ground_link_counts_undecodable_datagrams():
+    import select
+    import socket
+    link = MavLink(LinkConfig(url='udpin:127.0.0.1:0', ground_url='udpin:127.0.0.1:0'))
+    link._try_open_ground(0.0)
+    try:
+        port = link._ground.port.getsockname()[1]
+        tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        datagrams = [b'garbage', bytes(range(256)), _heartbeat(sysid=255), b'\xfd\x09junk',
+                     b'more junk', _heartbeat(sysid=255)]
+        for d in datagrams:
+            tx.sendto(d, ('127.0.0.1', port))
+        tx.close()
+        for _ in range(50):
+            if not select.select([link._ground.fd], [], [], 0.1)[0]:
+                break
+            link._read_ground()
+        st = link.state()
+        assert st.ground_undecodable == 4, st
+        assert st.ground_dropped == 2  # the valid ones (forwarding is off)
+        assert st.undecodable == 0  # the autopilot link's counter is separate
+    finally:
+        link.stop()
+
+
+def test_fake_autopilot_takes_overrides_only_from_its_gcs():
+    fake = FakeAutopilot('udpin:127.0.0.1:0')  # (not started: messages handed in directly)
+    radio = fake.rc_channels()
+    assert radio[:6] == [1500, 1510, 1100, 1490, 1900, 1000]
+
+    def override(sysid, *chans):
+        enc = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=191)
+        m = mavlink.MAVLink_rc_channels_override_message(1, 1, *chans, *([65535] * 10))
+        return mavlink.MAVLink(None).parse_buffer(m.pack(enc))[0]
+
+    t = 1000.0
+    fake._rc_override(override(1, 1200, 1300, 1400, 1600, 65535, 65535, 65535, 65535), t)
+    assert fake.overrides_ignored == 1 and fake.rc_channels(t) == radio  # ArduPilot's rule
+    fake._rc_override(override(255, 1200, 65535, 1400, 65535, 65535, 65535, 65535, 65535), t)
+    assert fake.rc_channels(t)[:4] == [1200, 1510, 1400, 1490]
+    assert fake.rc_channels(t + 3.5) == radio  # RC_OVERRIDE_TIME (3 s) passed
+    fake._rc_override(override(255, 0, 65535, 65535, 65535, 65535, 65535, 65535, 65535), t)
+    assert fake.rc_channels(t)[:4] == [1500, 1510, 1400, 1490]  # ch 1 released
+    other = FakeAutopilot('udpin:127.0.0.1:0', gcs_sysid=1)
+    other._rc_override(override(1, 1200, 1300, 1400, 1600, 0, 0, 0, 0), t)
+    assert other.rc_channels(t)[:4] == [1200, 1300, 1400, 1600]
