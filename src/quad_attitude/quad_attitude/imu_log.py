@@ -34,6 +34,7 @@ import pathlib
 from typing import Optional
 
 import numpy as np
+from quad_common import rotations as rot
 
 R_FLU_IMU = np.array([[0.0, 0.0, 1.0], [0.0, -1.0, 0.0], [1.0, 0.0, 0.0]])
 
@@ -55,50 +56,21 @@ class ImuLog:
                       None if self.q_true is None else self.q_true[s])
 
 
+# The log format's quaternions are x, y, z, w (like TUM files): converted at this boundary,
+# the rotations themselves are quad_common's.
 def _rot_to_quat(m):
     """(N, 3, 3) rotation matrices -> (N, 4) quaternions x, y, z, w (w >= 0)."""
-    m = np.asarray(m, dtype=float)
-    q = np.empty((len(m), 4))
-    tr = m[:, 0, 0] + m[:, 1, 1] + m[:, 2, 2]
-    q[:, 3] = np.sqrt(np.maximum(0.0, 1.0 + tr)) / 2
-    q[:, 0] = np.sqrt(np.maximum(0.0, 1.0 + m[:, 0, 0] - m[:, 1, 1] - m[:, 2, 2])) / 2
-    q[:, 1] = np.sqrt(np.maximum(0.0, 1.0 - m[:, 0, 0] + m[:, 1, 1] - m[:, 2, 2])) / 2
-    q[:, 2] = np.sqrt(np.maximum(0.0, 1.0 - m[:, 0, 0] - m[:, 1, 1] + m[:, 2, 2])) / 2
-    q[:, 0] = np.copysign(q[:, 0], m[:, 2, 1] - m[:, 1, 2])
-    q[:, 1] = np.copysign(q[:, 1], m[:, 0, 2] - m[:, 2, 0])
-    q[:, 2] = np.copysign(q[:, 2], m[:, 1, 0] - m[:, 0, 1])
-    return q / np.linalg.norm(q, axis=1)[:, None]
+    return rot.many_to_xyzw(rot.from_rotation_many(m))
 
 
 def quat_to_rot(q):
     """(N, 4) quaternions x, y, z, w -> (N, 3, 3) rotation matrices."""
-    q = np.asarray(q, dtype=float)
-    q = q / np.linalg.norm(q, axis=1)[:, None]
-    x, y, z, w = q.T
-    return np.stack([
-        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
-        np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
-        np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1),
-    ], -2)
+    return rot.to_rotation_many(rot.many_from_xyzw(q))
 
 
 def slerp(tq, q, t):
     """Quaternions (x, y, z, w) q at times tq, interpolated (slerp) at times t (clamped)."""
-    q = np.asarray(q, dtype=float)
-    t = np.clip(t, tq[0], tq[-1])
-    i = np.clip(np.searchsorted(tq, t, side='right') - 1, 0, len(tq) - 2)
-    u = ((t - tq[i]) / np.maximum(tq[i + 1] - tq[i], 1e-12))[:, None]
-    a, b = q[i], q[i + 1].copy()
-    d = np.sum(a * b, axis=1)
-    b[d < 0] *= -1
-    d = np.abs(d)[:, None]
-    th = np.arccos(np.clip(d, -1.0, 1.0))
-    s = np.sin(th)
-    small = s[:, 0] < 1e-6
-    wa = np.where(small[:, None], 1 - u, np.sin((1 - u) * th) / np.where(small[:, None], 1, s))
-    wb = np.where(small[:, None], u, np.sin(u * th) / np.where(small[:, None], 1, s))
-    out = wa * a + wb * b
-    return out / np.linalg.norm(out, axis=1)[:, None]
+    return rot.many_to_xyzw(rot.slerp_many(tq, rot.many_from_xyzw(q), t))
 
 
 def read_euroc(folder, name=None) -> ImuLog:

@@ -4,7 +4,6 @@ files and README tables. Run with QUAD_WRITE_PARAMS=1 to rewrite both after chan
 import math
 import os
 import pathlib
-import re
 
 import pytest
 from quad_attitude import controller as ctl
@@ -14,7 +13,7 @@ from quad_attitude.parameters import (controller_config, CONTROLLER_NODE,
                                       CONTROLLER_YAML_HEADER, dcm_config, DCM_NODE,
                                       DCM_YAML_HEADER, orientation_covariance)
 from quad_attitude.supervisor import SupervisorConfig
-from quad_common.params import defaults, markdown, yaml_text
+from quad_common.params import check_block, defaults, markdown, yaml_text
 
 PKG = pathlib.Path(__file__).resolve().parents[1]
 README = PKG / 'README.md'
@@ -41,15 +40,8 @@ def test_config_yaml_is_the_table(node, table, header, file):
 @pytest.mark.parametrize('node,table,header,file', NODES)
 def test_readme_table_is_the_table(node, table, header, file):
     begin, end = _markers(node)
-    text = README.read_text()
-    block = re.compile(re.escape(begin) + '.*?' + re.escape(end), re.S)
-    assert block.search(text), f'README.md has no {begin.strip()} ... {end.strip()} block'
-    want = begin + markdown(table) + end
-    if WRITE:
-        text = block.sub(lambda _: want, text)
-        README.write_text(text)
-    assert block.search(text).group(0) == want, \
-        'README.md parameter table differs from the table: QUAD_WRITE_PARAMS=1 rewrites it'
+    problem = check_block(README, begin, end, markdown(table), WRITE)
+    assert problem is None, problem + ' (QUAD_WRITE_PARAMS=1 rewrites it)'
 
 
 @pytest.mark.parametrize('table', [DCM_NODE, CONTROLLER_NODE])

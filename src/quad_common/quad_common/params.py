@@ -70,3 +70,26 @@ def markdown(table):
         rows.append(f'| `{p.name}` | `{_yaml_value(p.default)}` | {p.unit} | {rng} | '
                     f'{p.description} |')
     return '\n'.join(rows) + '\n'
+
+
+def replace_block(text, begin, end, body):
+    """text with what stands between the marker lines `begin` and `end` replaced by body;
+    (new text, old body), or (text, None) when the markers are not there."""
+    i = text.find(begin)
+    j = text.find(end, i + len(begin)) if i >= 0 else -1
+    if i < 0 or j < 0:
+        return text, None
+    old = text[i + len(begin):j]
+    return text[:i + len(begin)] + body + text[j:], old
+
+
+def check_block(path, begin, end, body, write=False):
+    """None when the file at path holds body between the marker lines, else what is wrong;
+    with write, the block is rewritten first (e.g. QUAD_WRITE_PARAMS=1 in a package's test)."""
+    text, old = replace_block(path.read_text(), begin, end, body)
+    if old is None:
+        return f'{path.name} has no {begin.strip()} ... {end.strip()} block'
+    if write:
+        path.write_text(text)
+        old = body
+    return None if old == body else f'{path.name}: the parameter table differs from the table'

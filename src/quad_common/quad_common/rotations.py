@@ -162,6 +162,58 @@ def body_to_euler_rates(roll, pitch, wx, wy, wz):
                      (sr * wy + cr * wz) / cp])
 
 
+def slerp(q0, q1, s):
+    """q0 ⊗ q(s · log(q0⁻¹ ⊗ q1)): the shorter arc from q0 (s = 0) to q1 (s = 1)."""
+    return mul(q0, from_rotvec(s * to_rotvec(mul(conj(q0), q1))))
+
+
+# -- many at once (N × 4 / N × 3 × 3 arrays) --------------------------------------------------
+def to_rotation_many(q):
+    """(N, 4) quaternions → (N, 3, 3) rotation matrices (normalised first)."""
+    q = np.asarray(q, dtype=float)
+    q = q / np.linalg.norm(q, axis=1)[:, None]
+    w, x, y, z = q.T
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
+        np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
+        np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1),
+    ], -2)
+
+
+def from_rotation_many(R):
+    """(N, 3, 3) rotation matrices → (N, 4) unit quaternions, w ≥ 0."""
+    R = np.asarray(R, dtype=float)
+    q = np.empty((len(R), 4))
+    q[:, 0] = np.sqrt(np.maximum(0.0, 1.0 + R[:, 0, 0] + R[:, 1, 1] + R[:, 2, 2])) / 2
+    q[:, 1] = np.sqrt(np.maximum(0.0, 1.0 + R[:, 0, 0] - R[:, 1, 1] - R[:, 2, 2])) / 2
+    q[:, 2] = np.sqrt(np.maximum(0.0, 1.0 - R[:, 0, 0] + R[:, 1, 1] - R[:, 2, 2])) / 2
+    q[:, 3] = np.sqrt(np.maximum(0.0, 1.0 - R[:, 0, 0] - R[:, 1, 1] + R[:, 2, 2])) / 2
+    q[:, 1] = np.copysign(q[:, 1], R[:, 2, 1] - R[:, 1, 2])
+    q[:, 2] = np.copysign(q[:, 2], R[:, 0, 2] - R[:, 2, 0])
+    q[:, 3] = np.copysign(q[:, 3], R[:, 1, 0] - R[:, 0, 1])
+    return q / np.linalg.norm(q, axis=1)[:, None]
+
+
+def slerp_many(tq, q, t):
+    """Quaternions q (N, 4) at times tq, interpolated (slerp, shorter arc) at times t
+    (clamped to [tq[0], tq[-1]])."""
+    q = np.asarray(q, dtype=float)
+    t = np.clip(t, tq[0], tq[-1])
+    i = np.clip(np.searchsorted(tq, t, side='right') - 1, 0, len(tq) - 2)
+    u = ((t - tq[i]) / np.maximum(tq[i + 1] - tq[i], 1e-12))[:, None]
+    a, b = q[i], q[i + 1].copy()
+    d = np.sum(a * b, axis=1)
+    b[d < 0] *= -1
+    d = np.abs(d)[:, None]
+    th = np.arccos(np.clip(d, -1.0, 1.0))
+    sn = np.sin(th)
+    small = sn[:, 0] < 1e-6
+    wa = np.where(small[:, None], 1 - u, np.sin((1 - u) * th) / np.where(small[:, None], 1, sn))
+    wb = np.where(small[:, None], u, np.sin(u * th) / np.where(small[:, None], 1, sn))
+    out = wa * a + wb * b
+    return out / np.linalg.norm(out, axis=1)[:, None]
+
+
 # -- the message boundary (x, y, z, w) ------------------------------------------------------
 def to_xyzw(q_wxyz):
     """x, y, z, w of a w-first quaternion (what geometry_msgs/Quaternion carries)."""
@@ -173,3 +225,13 @@ def from_xyzw(q_xyzw):
     """w-first quaternion of x, y, z, w."""
     x, y, z, w = q_xyzw
     return np.array([w, x, y, z], dtype=float)
+
+
+def many_to_xyzw(q_wxyz):
+    """(N, 4) w-first → x, y, z, w (file formats such as TUM carry x, y, z, w)."""
+    return np.asarray(q_wxyz, dtype=float)[:, [1, 2, 3, 0]]
+
+
+def many_from_xyzw(q_xyzw):
+    """(N, 4) x, y, z, w → w-first."""
+    return np.asarray(q_xyzw, dtype=float)[:, [3, 0, 1, 2]]

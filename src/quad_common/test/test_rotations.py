@@ -73,3 +73,23 @@ def test_bad_quaternion():
         rot.normalize([0.0, 0.0, 0.0, 0.0])
     with pytest.raises(ValueError):
         rot.normalize([float('nan'), 0.0, 0.0, 1.0])
+
+
+def test_many_at_once_equal_one_at_a_time():
+    rng = np.random.default_rng(5)
+    qs = np.array([rot.canonical(rng.normal(size=4)) for _ in range(100)])
+    Rs = rot.to_rotation_many(qs)
+    for q, R in zip(qs, Rs):
+        assert np.allclose(R, rot.to_rotation(q), atol=1e-12)
+    assert np.allclose(rot.from_rotation_many(Rs), qs, atol=1e-9)
+    assert np.allclose(rot.many_from_xyzw(rot.many_to_xyzw(qs)), qs)
+
+
+def test_slerp_scalar_and_many():
+    q0 = rot.from_euler_rpy(0.1, 0.0, 0.0)
+    q1 = rot.from_euler_rpy(0.5, 0.2, -0.3)
+    mid = rot.slerp(q0, q1, 0.5)
+    assert np.isclose(rot.angle_between(q0, mid), rot.angle_between(mid, q1), atol=1e-12)
+    many = rot.slerp_many(np.array([0.0, 1.0]), np.array([q0, -q1]), np.array([0.0, 0.5, 2.0]))
+    assert np.allclose(rot.canonical(many[1]), rot.canonical(mid), atol=1e-12)
+    assert np.allclose(rot.canonical(many[2]), rot.canonical(q1), atol=1e-12)   # clamped

@@ -4,10 +4,9 @@ Run with QUAD_WRITE_PARAMS=1 to rewrite both files from the table after changing
 """
 import os
 import pathlib
-import re
 
 import pytest
-from quad_common.params import defaults, markdown, yaml_text
+from quad_common.params import check_block, defaults, markdown, yaml_text
 
 from quad_mavlink_bridge.link import mavlink
 from quad_mavlink_bridge.parameters import (BRIDGE_NODE, MAV_COMP_ID_ONBOARD_COMPUTER,
@@ -30,15 +29,8 @@ def test_config_yaml_is_the_table():
 
 
 def test_readme_table_is_the_table():
-    text = README.read_text()
-    block = re.compile(re.escape(BEGIN) + '.*?' + re.escape(END), re.S)
-    assert block.search(text), f'README.md has no {BEGIN.strip()} ... {END.strip()} block'
-    want = BEGIN + markdown(BRIDGE_NODE) + END
-    if WRITE:
-        text = block.sub(lambda _: want, text)
-        README.write_text(text)
-    assert block.search(text).group(0) == want, \
-        'README.md parameter table differs from the table: QUAD_WRITE_PARAMS=1 rewrites it'
+    problem = check_block(README, BEGIN, END, markdown(BRIDGE_NODE), WRITE)
+    assert problem is None, problem + ' (QUAD_WRITE_PARAMS=1 rewrites it)'
 
 
 def test_table_is_consistent():

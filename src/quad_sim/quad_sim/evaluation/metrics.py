@@ -51,11 +51,6 @@ def wrap_deg(a):
     return (np.asarray(a) + 180.0) % 360.0 - 180.0
 
 
-def slerp(q0, q1, s):
-    """q0 ⊗ q(s · log(q0⁻¹ ⊗ q1)): the shorter arc from q0 (s = 0) to q1 (s = 1)."""
-    return rot.mul(q0, rot.from_rotvec(s * rot.to_rotvec(rot.mul(rot.conj(q0), q1))))
-
-
 def interpolate(ref: Series, t):
     """Reference attitude at times t (slerp); returns (mask of t inside ref's span, q)."""
     t = np.asarray(t, float)
@@ -65,7 +60,7 @@ def interpolate(ref: Series, t):
     ti = t[inside]
     i = np.clip(np.searchsorted(ref.t, ti, side='right') - 1, 0, len(ref) - 2)
     s = (ti - ref.t[i]) / (ref.t[i + 1] - ref.t[i])
-    return inside, np.array([slerp(ref.q[k], ref.q[k + 1], sk) for k, sk in zip(i, s)])
+    return inside, np.array([rot.slerp(ref.q[k], ref.q[k + 1], sk) for k, sk in zip(i, s)])
 
 
 def mean_rotation(qs):
