@@ -10,14 +10,16 @@
 # (default experiments/replay.yaml). The replay is in lockstep with V-SLAM (bag_play waits
 # for the /vslam/status of every image), so results do not depend on machine load; --rate
 # sets the pacing in between (default 1.0). --skip: seconds at the start left out of the
-# statistics (evaluate's --skip, default 1.0; past vslam_node's align_delay).
+# statistics (evaluate's --skip; default 1.5: past vslam_node's align_delay of 1.0 s and the
+# frames around it, which evaluate counts from the bag's first truth, vslam_node from its
+# first image).
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 BAG="${1:-}"
 [ -n "$BAG" ] && [ -d "$BAG" ] || { echo "usage: $0 BAG [--out DIR] [--rate R]" >&2; exit 2; }
 BAG="$(cd "$BAG" && pwd)"
 shift
-OUT="$ROOT/out/replay"; RATE=1.0; PARAMS="$ROOT/experiments/replay.yaml"; NAME=""; SKIP=1.0
+OUT="$ROOT/out/replay"; RATE=1.0; PARAMS="$ROOT/experiments/replay.yaml"; NAME=""; SKIP=1.5
 while [ $# -gt 0 ]; do
   case "$1" in
     --out) OUT="$2"; shift 2 ;;

@@ -76,7 +76,7 @@ def test_vision_hold_control(runs):
 
 def test_replay_reproduces_estimates(runs):
     res = run_script([str(ROOT / 'scripts' / 'replay.sh'), str(runs / 'hand_moved' / 'bag'),
-                      '--out', str(runs)], timeout=600)
+                      '--out', str(runs), '--skip', '1.0'], timeout=600)   # as the live run
     exps = report(runs)
     live = exps['hand_moved']['estimators']
     replay = exps['hand_moved_replay']['estimators']

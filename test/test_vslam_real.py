@@ -37,9 +37,9 @@ def test_replay_of_the_real_flight_scores_vslam_and_dcm_against_mocap(tmp_path):
     run([ROOT / 'scripts' / 'ros2run', 'quad_sim', 'bag_import', DATA, '-o', bag,
          '--duration', '5', '--params-out', params, '--quiet'], timeout=120)
     assert 'camera_mount_rpy_deg' in params.read_text()
-    # vslam_node aligns to the IMU attitude at 1.0 s; the statistics start after that frame
+    # vslam_node aligns to the IMU attitude at 1.0 s; replay.sh's statistics start at 1.5 s
     run([ROOT / 'scripts' / 'replay.sh', bag, '--params', params, '--out', tmp_path,
-         '--name', 'euroc', '--skip', '1.5'], timeout=600)
+         '--name', 'euroc'], timeout=600)
     rep = json.loads((tmp_path / 'report.json').read_text())['experiments']['euroc']
     v = rep['estimators']['vslam']
     d = rep['estimators']['dcm']

@@ -15,6 +15,7 @@ velocity) + `correct` (everything after the prediction); a variant with another 
 a `ThesisMatching` policy object, which variants replace (gyro_slam.RobustMatching: 1-point
 RANSAC, coarse-to-fine search).
 """
+import dataclasses
 from dataclasses import dataclass, field
 import time
 
@@ -124,6 +125,16 @@ class FrameResult:
     warp_failures: int = 0      # patch warps failed (unwarped patch searched), in total
     debug: FrameDebug = None
 
+    def turned(self, c):
+        """This result with the map frame turned by the rotation c (w-first), as `realign`
+        turns the filter's: attitude c ⊗ q, position and covariance rotated."""
+        R = quat.to_rotation(c)
+        T = np.zeros((6, 6))
+        T[:3, :3] = R
+        T[3:, 3:] = R
+        return dataclasses.replace(self, q_map_body=quat.normalize(quat.mul(c, self.q_map_body)),
+                                   p_map=R @ self.p_map, cov6=T @ self.cov6 @ T.T)
+
 
 @dataclass
 class SearchResult:
@@ -227,9 +238,10 @@ class Vslam:
     def realign(self, q_then, q_map_body):
         """Rotate the map frame so that q_then, an attitude this filter reported earlier,
         becomes q_map_body: `align` for a past frame, applied late. Map points, positions and
-        the attitude from now on turn with it."""
+        the attitude from now on turn with it. Returns the rotation applied (w-first)."""
         c = quat.mul(quat.normalize(q_map_body), quat.conj(quat.normalize(q_then)))
         self.q_map_W = quat.normalize(quat.mul(c, self.q_map_W))
+        return c
 
     def attitude(self):
         """q_map_body (w-first) of the current state."""

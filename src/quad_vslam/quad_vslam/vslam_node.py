@@ -58,6 +58,7 @@ class VslamNode(Node):
         self.aligned = False
         self._align_at = None       # (frame stamp, filter attitude then, log it): alignment
         #                             waiting for the /imu/data of that stamp
+        self._held = None           # the aligned frame's outputs, published once it is aligned
         self.last_stamp = None
         self.period = None
         self.last_seq = None
@@ -129,6 +130,7 @@ class VslamNode(Node):
             self._warn_once(('info', key), f'camera info rejected: {e}')
             return
         first = self.vslam is None
+        self._flush_held()
         self.cam_key = key
         self.camera_info = msg
         self.vslam = self._make_filter(model)
@@ -219,10 +221,21 @@ class VslamNode(Node):
         t_a, q_then, announce = self._align_at
         self._align_at = None
         _, q = min(self.imu_hist, key=lambda s: abs(s[0] - t_a))    # nearest to the frame
-        self.vslam.realign(q_then, q)
+        c = self.vslam.realign(q_then, q)
         if announce:
             self._aligned_to(q)
+        if self._held is not None:
+            # the frame that was aligned, published now with its aligned pose
+            msg, res, img, t_wall0 = self._held
+            self._held = None
+            self._publish(msg, res.turned(c), img, t_wall0)
         return True
+
+    def _flush_held(self):
+        """Publish a held frame as it is (its alignment did not come before the next frame)."""
+        if self._held is not None:
+            held, self._held = self._held, None
+            self._publish(*held)
 
     def _imu_attitude(self, t_img=None):
         if self.imu_q is None:
@@ -303,6 +316,7 @@ class VslamNode(Node):
         self._process(msg, img, t, t_wall0)
 
     def _process(self, msg, img, t, t_wall0):
+        self._flush_held()
         want_debug = self.pub_debug.get_subscription_count() > 0
         try:
             res = self.vslam.feed_frame(t, img, debug=want_debug)
@@ -319,16 +333,20 @@ class VslamNode(Node):
         if self.first_frame_stamp is None:
             self.first_frame_stamp = t
         if (self.align_on_start and not self.aligned and self._align_at is None
-                and self.align_delay > 0.0 and self.first_imu_stamp is not None
-                and self.first_imu_stamp <= t and t >= self.first_frame_stamp + self.align_delay):
+                and res.state != slam.LOST and self.align_delay > 0.0
+                and self.first_imu_stamp is not None and self.first_imu_stamp <= t
+                and t >= self.first_frame_stamp + self.align_delay):
             # Align this frame to the IMU attitude of its own time (consistent while the
             # vehicle moves), applied once dcm_node's estimate for that time is here: now or
             # with a later /imu/data. So the result does not depend on how far dcm_node lags.
             # Which frame is counted from the first image, not from the first /imu/data this
             # node happened to receive (its subscription may match late under load).
+            # Its own outputs wait for that estimate too, so that they carry the aligned pose
+            # (evaluations would otherwise see one frame at the unaligned attitude).
             self._align_at = (t, self.vslam.attitude(), True)
-            if self._resolve_alignment():
-                res.q_map_body = self.vslam.attitude()
+            self._held = (msg, res, img, t_wall0)
+            self._resolve_alignment()
+            return
         if res.state == slam.LOST:
             reason = getattr(self.vslam, 'lost_reason', '')
             imu = self._imu_attitude(t)
@@ -390,6 +408,7 @@ class VslamNode(Node):
             response.message = 'no camera info yet'
             return response
         imu = self._imu_attitude()
+        self._flush_held()
         self.vslam.reset(imu)
         self.last_stamp = None
         self._align_at = None
