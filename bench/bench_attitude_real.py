@@ -87,20 +87,24 @@ def run_dcm(log, params):
     return np.array(out).reshape(n, 3, 3), el
 
 
+def _run_ahrs(f, q, log, dt):
+    """An ahrs filter over the log from q (its w-first quaternion); (N x 4 outputs, seconds)."""
+    g, a, m = list(log.gyro), list(log.accel), _mag_rows(log)
+    out = np.empty((len(g), 4))
+    t0 = time.perf_counter()
+    for k in range(len(g)):
+        q = f.updateIMU(q, g[k], a[k], dt=dt) if m[k] is None else \
+            f.updateMARG(q, g[k], a[k], m[k], dt=dt)
+        out[k] = q
+    return out, time.perf_counter() - t0
+
+
 def run_mahony(log, params):
     dt = float(np.median(np.diff(log.t)))
     f = Mahony(frequency=1.0 / dt, **params)
     q = dcm.quat_from_matrix(dcm.matrix(_initial(log)))
     q = np.array([q[3], q[0], q[1], q[2]])        # ENU, field reference +y
-    g, a, m = list(log.gyro), list(log.accel), _mag_rows(log)
-    n = len(g)
-    out = np.empty((n, 4))
-    t0 = time.perf_counter()
-    for k in range(n):
-        q = f.updateIMU(q, g[k], a[k], dt=dt) if m[k] is None else \
-            f.updateMARG(q, g[k], a[k], m[k], dt=dt)
-        out[k] = q
-    el = time.perf_counter() - t0
+    out, el = _run_ahrs(f, q, log, dt)
     return imu_log.quat_to_rot(out[:, [1, 2, 3, 0]]), el
 
 
@@ -109,15 +113,7 @@ def run_madgwick(log, params):
     f = Madgwick(frequency=1.0 / dt, **params)
     q0 = _qmul(Q_NWU_TO_ENU * [-1, -1, -1, 1], dcm.quat_from_matrix(dcm.matrix(_initial(log))))
     q = np.array([q0[3], q0[0], q0[1], q0[2]])    # NWU
-    g, a, m = list(log.gyro), list(log.accel), _mag_rows(log)
-    n = len(g)
-    out = np.empty((n, 4))
-    t0 = time.perf_counter()
-    for k in range(n):
-        q = f.updateIMU(q, g[k], a[k], dt=dt) if m[k] is None else \
-            f.updateMARG(q, g[k], a[k], m[k], dt=dt)
-        out[k] = q
-    el = time.perf_counter() - t0
+    out, el = _run_ahrs(f, q, log, dt)
     enu = np.array([_qmul(Q_NWU_TO_ENU, [x[1], x[2], x[3], x[0]]) for x in out])
     return imu_log.quat_to_rot(enu), el
 
