@@ -40,6 +40,7 @@ import imufusion
 import numpy as np
 from quad_attitude import controller as ctl
 from quad_attitude import dcm
+from quad_common import rotations as rot
 from quad_sim.dynamics import Quadrotor
 from quad_sim.params import MotorParams, VehicleParams
 from quad_sim.pilot import Scenario
@@ -140,24 +141,13 @@ def static_north_log(duration=15.0, seed=3):
 
 # -- frames -------------------------------------------------------------------------------
 
-def _qmul(a, b):
-    """Hamilton product of (x, y, z, w) quaternions."""
-    ax, ay, az, aw = a
-    bx, by, bz, bw = b
-    return np.array([aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx,
-                     aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz])
+def qmul_xyzw(a, b):
+    """Hamilton product of (x, y, z, w) quaternions (the peers' and dcm's order)."""
+    return rot.to_xyzw(rot.mul(rot.from_xyzw(a), rot.from_xyzw(b)))
 
 
 Q_NWU_TO_ENU = np.array([0.0, 0.0, math.sin(math.pi / 4), math.cos(math.pi / 4)])  # Rz(+90)
 Q_ENU_TO_NWU = Q_NWU_TO_ENU * [-1, -1, -1, 1]
-
-
-def wxyz_to_xyzw(q):
-    return np.array([q[1], q[2], q[3], q[0]])
-
-
-def xyzw_to_wxyz(q):
-    return np.array([q[3], q[0], q[1], q[2]])
 
 
 def _initial_q(log):
@@ -185,7 +175,7 @@ def run_dcm(log, params):
 
 def run_mahony(log, params):
     f = Mahony(frequency=200.0, **params)
-    q = xyzw_to_wxyz(_initial_q(log))    # ahrs Mahony works in ENU (field reference +y)
+    q = rot.from_xyzw(_initial_q(log))    # ahrs Mahony works in ENU (field reference +y)
     g, a, m = list(log['gyro']), list(log['accel']), list(log['mag'])
     n = len(g)
     out = np.empty((n, 4))
@@ -194,12 +184,12 @@ def run_mahony(log, params):
         q = f.updateMARG(q, g[k], a[k], m[k], dt=0.005)
         out[k] = q
     el = time.perf_counter() - t0
-    return np.array([wxyz_to_xyzw(x) for x in out]), el
+    return np.array([rot.to_xyzw(x) for x in out]), el
 
 
 def run_madgwick(log, params):
     f = Madgwick(frequency=200.0, **params)
-    q = xyzw_to_wxyz(_qmul(Q_ENU_TO_NWU, _initial_q(log)))   # ahrs Madgwick works in NWU
+    q = rot.from_xyzw(qmul_xyzw(Q_ENU_TO_NWU, _initial_q(log)))   # ahrs Madgwick works in NWU
     g, a, m = list(log['gyro']), list(log['accel']), list(log['mag'])
     n = len(g)
     out = np.empty((n, 4))
@@ -208,7 +198,7 @@ def run_madgwick(log, params):
         q = f.updateMARG(q, g[k], a[k], m[k], dt=0.005)
         out[k] = q
     el = time.perf_counter() - t0
-    return np.array([_qmul(Q_NWU_TO_ENU, wxyz_to_xyzw(x)) for x in out]), el
+    return np.array([qmul_xyzw(Q_NWU_TO_ENU, rot.to_xyzw(x)) for x in out]), el
 
 
 def run_imufusion(log, params):
@@ -231,7 +221,7 @@ def run_imufusion(log, params):
         ahrs.update(g[k], a[k], m[k])
         out[k] = ahrs.get_quaternion()
     el = time.perf_counter() - t0
-    return np.array([wxyz_to_xyzw(x) for x in out]), el
+    return np.array([rot.to_xyzw(x) for x in out]), el
 
 
 FILTERS = {

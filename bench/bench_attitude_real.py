@@ -34,6 +34,7 @@ import sys
 import time
 
 from ahrs.filters import Madgwick, Mahony
+from bench_attitude import Q_NWU_TO_ENU, qmul_xyzw
 import imufusion
 import numpy as np
 from quad_attitude import dcm, imu_log
@@ -42,14 +43,6 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 EUROC = ROOT / '..' / 'shared' / 'data' / 'euroc_v101_micro'
 SKIP_S = 5.0
 INIT_S = 0.25
-Q_NWU_TO_ENU = np.array([0.0, 0.0, math.sin(math.pi / 4), math.cos(math.pi / 4)])
-
-
-def _qmul(a, b):
-    ax, ay, az, aw = a
-    bx, by, bz, bw = b
-    return np.array([aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx,
-                     aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz])
 
 
 def _mag_rows(log):
@@ -111,10 +104,10 @@ def run_mahony(log, params):
 def run_madgwick(log, params):
     dt = float(np.median(np.diff(log.t)))
     f = Madgwick(frequency=1.0 / dt, **params)
-    q0 = _qmul(Q_NWU_TO_ENU * [-1, -1, -1, 1], dcm.quat_from_matrix(dcm.matrix(_initial(log))))
+    q0 = qmul_xyzw(Q_NWU_TO_ENU * [-1, -1, -1, 1], dcm.quat_from_matrix(dcm.matrix(_initial(log))))
     q = np.array([q0[3], q0[0], q0[1], q0[2]])    # NWU
     out, el = _run_ahrs(f, q, log, dt)
-    enu = np.array([_qmul(Q_NWU_TO_ENU, [x[1], x[2], x[3], x[0]]) for x in out])
+    enu = np.array([qmul_xyzw(Q_NWU_TO_ENU, [x[1], x[2], x[3], x[0]]) for x in out])
     return imu_log.quat_to_rot(enu), el
 
 

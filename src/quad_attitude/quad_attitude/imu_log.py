@@ -35,6 +35,7 @@ from typing import Optional
 
 import numpy as np
 from quad_common import rotations as rot
+from quad_common.stamps import header_s
 
 R_FLU_IMU = np.array([[0.0, 0.0, 1.0], [0.0, -1.0, 0.0], [1.0, 0.0, 0.0]])
 
@@ -98,10 +99,6 @@ def read_euroc(folder, name=None) -> ImuLog:
     return ImuLog(name or folder.name, t, gyro, accel, None, q_true)
 
 
-def _stamp(msg):
-    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-
-
 def read_bag(path, name=None, imu_topic='/imu/data_raw') -> ImuLog:
     """rosbag2 with /imu/data_raw (+ /imu/mag, + /sim/ground_truth or /ground_truth)."""
     from rosbags.highlevel import AnyReader
@@ -117,14 +114,14 @@ def read_bag(path, name=None, imu_topic='/imu/data_raw') -> ImuLog:
             kind = topics[conn.topic]
             if kind == 'imu':
                 w, a = msg.angular_velocity, msg.linear_acceleration
-                rows['imu'].append((_stamp(msg), w.x, w.y, w.z, a.x, a.y, a.z))
+                rows['imu'].append((header_s(msg), w.x, w.y, w.z, a.x, a.y, a.z))
             elif kind == 'mag':
                 m = msg.magnetic_field
-                rows['mag'].append((_stamp(msg), m.x, m.y, m.z))
+                rows['mag'].append((header_s(msg), m.x, m.y, m.z))
             else:
                 pose = msg.pose.pose if hasattr(msg.pose, 'pose') else msg.pose
                 o = pose.orientation
-                rows['truth'].append((_stamp(msg), o.x, o.y, o.z, o.w))
+                rows['truth'].append((header_s(msg), o.x, o.y, o.z, o.w))
     if not rows['imu']:
         raise ValueError(f'{path}: no {imu_topic} messages')
     imu = np.array(sorted(rows['imu']))

@@ -17,6 +17,8 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile,
                        ReliabilityPolicy)
 
+from .stamps import stamp_to_s  # noqa: F401  (the nodes' stamps → seconds)
+
 # Exceptions that mean "the configuration is wrong" while a node is being built.
 CONFIG_ERRORS = (ParameterException, ValueError, TypeError, RCLError)
 EXIT_CODE = 2
@@ -72,11 +74,6 @@ class WarnOnce:
         self.seen.add(key)
         self.logger.warning(text + ' (further occurrences are not logged)')
         return True
-
-
-def stamp_to_s(stamp):
-    """builtin_interfaces/Time → seconds."""
-    return stamp.sec + stamp.nanosec * 1e-9
 
 
 def s_to_stamp(t):

@@ -139,9 +139,10 @@ def rotation_to_euler(R):
 
 
 def angle_between(q1, q2):
-    """Rotation angle [rad] of q1⁻¹ ⊗ q2."""
-    d = abs(float(np.dot(normalize(q1), normalize(q2))))
-    return 2.0 * math.acos(min(1.0, d))
+    """Rotation angle [rad] of q1⁻¹ ⊗ q2 (from the half-angle's sine and cosine, so it is exact
+    also near zero, where an arccos of the dot product cannot resolve below ~1e-8 rad)."""
+    c = mul(conj(normalize(q1)), normalize(q2))
+    return 2.0 * math.atan2(float(np.linalg.norm(c[1:])), abs(float(c[0])))
 
 
 def euler_rates_to_body(roll, pitch, droll, dpitch, dyaw):

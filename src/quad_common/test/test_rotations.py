@@ -54,6 +54,9 @@ def test_rotvec_and_angle():
     q = rot.from_rotvec(w)
     assert np.allclose(rot.to_rotvec(q), w, atol=1e-12)
     assert math.isclose(rot.angle_between(rot.IDENTITY, q), np.linalg.norm(w), abs_tol=1e-12)
+    # exact near zero too (an arccos of the dot product gives 0 or ~1.5e-8 here)
+    tiny = rot.from_rotvec([1e-10, 0.0, 0.0])
+    assert math.isclose(rot.angle_between(q, rot.mul(q, tiny)), 1e-10, rel_tol=1e-5)
     assert np.allclose(rot.skew(w) @ [1.0, 2.0, 3.0], np.cross(w, [1.0, 2.0, 3.0]))
 
 

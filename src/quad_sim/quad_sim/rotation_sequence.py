@@ -74,8 +74,8 @@ def rot_log(m):
 
 
 def angle_between(r1, r2):
-    """Rotation angle [rad] of r1^T r2 (from its rotation vector: exact also near zero)."""
-    return float(np.linalg.norm(rot_log(np.asarray(r1).T @ np.asarray(r2))))
+    """Rotation angle [rad] of r1^T r2 (rotation matrices)."""
+    return rot.angle_between(rot.from_rotation(r1), rot.from_rotation(r2))
 
 
 def _check_rotation(m, name):

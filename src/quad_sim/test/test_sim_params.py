@@ -2,7 +2,7 @@
 import pathlib
 
 import pytest
-from quad_common.params import defaults, markdown, yaml_text
+from quad_common.params import check_block, defaults, markdown, yaml_text
 from quad_sim.camera import CameraParams
 from quad_sim.sensors import ImuNoise
 from quad_sim.sim_params import check, CHOICES, LENGTHS, NODE, SIM_PARAMS, YAML_HEADER
@@ -20,11 +20,9 @@ def test_config_yaml_is_the_table():
 
 
 def test_readme_table_is_the_table():
-    text = (PKG / 'README.md').read_text()
-    assert README_BEGIN in text and README_END in text
-    table = text.split(README_BEGIN, 1)[1].split(README_END, 1)[0]
-    assert table == markdown(SIM_PARAMS), \
-        'regenerate the README table: python -m quad_sim.sim_params --markdown'
+    problem = check_block(PKG / 'README.md', README_BEGIN, README_END, markdown(SIM_PARAMS))
+    assert problem is None, \
+        problem + ' (regenerate the README table: python -m quad_sim.sim_params --markdown)'
 
 
 def test_names_unique_and_defaults_in_range():

@@ -7,10 +7,9 @@ config/camera.yaml and the README's parameter tables are written from them
 (`python -m quad_vslam.params --write`); test/test_params.py checks that they are equal.
 """
 import os
-import re
 import sys
 
-from quad_common.params import defaults, markdown, Param, yaml_text
+from quad_common.params import defaults, markdown, Param, replace_block, yaml_text
 
 # The filter (thesis ch. 4): node parameter name = slam.VslamConfig field.
 FILTER = (
@@ -133,16 +132,20 @@ def config_text(node):
     return yaml_text(node, table, _HEADER.format(node=node, table=name))
 
 
+def _markers(node):
+    return f'<!-- params:{node} -->\n', f'<!-- /params:{node} -->'
+
+
 def readme_block(node):
     """The README's parameter table of the node, with the markers around it."""
-    return f'<!-- params:{node} -->\n{markdown(FILES[node][2])}<!-- /params:{node} -->'
+    begin, end = _markers(node)
+    return begin + markdown(FILES[node][2]) + end
 
 
 def readme_with_tables(text):
     """README text with every parameter block replaced by what the tables give."""
     for node in FILES:
-        text = re.sub(rf'<!-- params:{node} -->.*?<!-- /params:{node} -->',
-                      lambda _m, n=node: readme_block(n), text, flags=re.S)
+        text, _ = replace_block(text, *_markers(node), markdown(FILES[node][2]))
     return text
 
 

@@ -4,6 +4,7 @@ import pathlib
 import sys
 
 import numpy as np
+from quad_common.stamps import header_s
 from rosbags.highlevel import AnyReader
 
 from .metrics import Series
@@ -37,10 +38,6 @@ class FlightLog:
     receive_delay: dict = field(default_factory=dict)  # topic -> (bag time − stamp) [s]
 
 
-def _stamp(msg):
-    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-
-
 def read_flight(path, name=None, progress=True):
     """FlightLog of a bag; BagError on a bag that cannot be read."""
     path = pathlib.Path(path)
@@ -66,7 +63,7 @@ def read_flight(path, name=None, progress=True):
             key = wanted[conn.topic]
             msg = reader.deserialize(raw, conn.msgtype)
             rows[key].append(msg)
-            delays[key].append(ts * 1e-9 - _stamp(msg))
+            delays[key].append(ts * 1e-9 - header_s(msg))
             done += 1
             if progress and done % 5000 == 0:
                 end = '' if tty else '\n'
@@ -83,16 +80,16 @@ def read_flight(path, name=None, progress=True):
 
     log = FlightLog(name)
     if rows['truth']:
-        log.truth = Series([_stamp(m) for m in rows['truth']],
+        log.truth = Series([header_s(m) for m in rows['truth']],
                            [quat_of(m.pose.pose.orientation) for m in rows['truth']])
         log.truth_pos = np.array([(m.pose.pose.position.x, m.pose.pose.position.y,
                                    m.pose.pose.position.z) for m in rows['truth']])
     for key in ('dcm', 'autopilot'):
         if rows[key]:
-            log.estimates[key] = Series([_stamp(m) for m in rows[key]],
+            log.estimates[key] = Series([header_s(m) for m in rows[key]],
                                         [quat_of(m.orientation) for m in rows[key]])
     if rows['vslam']:
-        log.estimates['vslam'] = Series([_stamp(m) for m in rows['vslam']],
+        log.estimates['vslam'] = Series([header_s(m) for m in rows['vslam']],
                                         [quat_of(m.pose.orientation) for m in rows['vslam']])
         log.positions['vslam'] = np.array([(m.pose.position.x, m.pose.position.y,
                                             m.pose.position.z) for m in rows['vslam']])
@@ -102,13 +99,13 @@ def read_flight(path, name=None, progress=True):
                   'latency_ms', 'frames_dropped', 'reset_count')
         log.status = {f: np.array([getattr(m, f) for m in rows['vslam_status']], float)
                       for f in fields}
-        log.status['t'] = np.array([_stamp(m) for m in rows['vslam_status']])
+        log.status['t'] = np.array([header_s(m) for m in rows['vslam_status']])
     # a status published before the controller's first IMU sample carries no flight time
     # (stamp 0 under use_sim_time before /clock): not part of the flight
-    c = [m for m in rows['controller'] if _stamp(m) > 0.0]
+    c = [m for m in rows['controller'] if header_s(m) > 0.0]
     if c:
         log.controller = {
-            't': np.array([_stamp(m) for m in c]),
+            't': np.array([header_s(m) for m in c]),
             'reference_deg': np.degrees([(m.reference.x, m.reference.y, m.reference.z)
                                          for m in c]),
             'source_active': np.array([m.source_active for m in c]),
@@ -116,11 +113,11 @@ def read_flight(path, name=None, progress=True):
             'armed': np.array([m.armed for m in c]),
         }
     if rows['rc']:
-        log.rc_t = np.array([_stamp(m) for m in rows['rc']])
+        log.rc_t = np.array([header_s(m) for m in rows['rc']])
         width = max(len(m.channels_us) for m in rows['rc'])
         log.rc = np.array([list(m.channels_us) + [0] * (width - len(m.channels_us))
                            for m in rows['rc']], float)
     if rows['motors']:
-        log.motors_t = np.array([_stamp(m) for m in rows['motors']])
+        log.motors_t = np.array([header_s(m) for m in rows['motors']])
     log.receive_delay = {k: np.array(v) for k, v in delays.items() if v}
     return log
