@@ -20,10 +20,17 @@ imufusion is run with CONVENTION_ENU (gyro in deg/s, accel in g). The conversion
 at start-up on a static log facing north (yaw must come out +90 deg).
 
 "Tuned" gains are chosen by a grid search on separate rig and rigc logs (other seeds) and
-evaluated on the test logs; the same search is done for every filter, ours included. Errors
-are ZYX Euler differences against ground truth, RMS over the log after the first 5 s; "total" is
-sqrt(roll^2 + pitch^2 + yaw^2) of the RMS values. Throughput is samples per second of the
-per-sample update loop (inputs prepared beforehand, not timed).
+evaluated on the test logs; the same search is done for every filter, ours included.
+
+Start and scores: the convention of quad_attitude.imu_log, shared with bench_attitude_real.py
+(so a log gets the same figure in both): every filter starts from the attitude of the mean
+accelerometer and magnetometer of the first 0.25 s (imu_log.initial_state, as dcm_node's
+init_average) and runs over all samples from the first; imu_log.score rates it after the first
+5 s: RMS ZYX Euler errors against ground truth, "total" = sqrt(roll^2 + pitch^2 + yaw^2) of
+the RMS values, and the tilt (angle between estimated and true world-up) RMS and maximum.
+Throughput is samples per second of the per-sample update loop (inputs prepared beforehand,
+not timed): per log in the table, and best of 5 interleaved rounds on 20 s of a rig log
+(the figure to compare, the machine is shared) with its ratios to each peer.
 
 Run:  python bench/bench_attitude.py [--duration 60] [--quick]
 Writes out/bench/bench_attitude.json.
@@ -39,7 +46,7 @@ from ahrs.filters import Madgwick, Mahony
 import imufusion
 import numpy as np
 from quad_attitude import controller as ctl
-from quad_attitude import dcm
+from quad_attitude import dcm, imu_log
 from quad_common import rotations as rot
 from quad_sim.dynamics import Quadrotor
 from quad_sim.params import MotorParams, VehicleParams
@@ -64,7 +71,7 @@ def quat_to_euler(q):
 
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-SKIP_S = 5.0
+SKIP_S = imu_log.SKIP_S
 CAL_ACCEL_BIAS = 0.01    # 'rigc' log: accelerometer bias after calibration, std per axis [m/s^2]
 
 
@@ -150,21 +157,28 @@ Q_NWU_TO_ENU = np.array([0.0, 0.0, math.sin(math.pi / 4), math.cos(math.pi / 4)]
 Q_ENU_TO_NWU = Q_NWU_TO_ENU * [-1, -1, -1, 1]
 
 
+def as_imu_log(log, name='log'):
+    """A log of this script (dict) as a quad_attitude.imu_log.ImuLog."""
+    return imu_log.ImuLog(name, log['t'], log['gyro'], log['accel'], log['mag'],
+                          log['q_true'])
+
+
 def _initial_q(log):
-    st = dcm.initial_state(log['accel'][0], log['mag'][0])
-    return dcm.quat_from_matrix(dcm.matrix(st))
+    """The common initial attitude (imu_log.initial_state), x, y, z, w."""
+    return dcm.quat_from_matrix(dcm.matrix(imu_log.initial_state(as_imu_log(log))))
 
 
 # -- filters (each returns N x 4 quaternions x, y, z, w of base_link in ENU, seconds) -----
 
 def run_dcm(log, params):
     g, a, m = log['gyro'].tolist(), log['accel'].tolist(), log['mag'].tolist()
-    dts = np.diff(log['t'], prepend=log['t'][0] - 0.005).tolist()
+    t = log['t']
+    dts = np.diff(t, prepend=t[0] - np.median(np.diff(t))).tolist()   # as bench_attitude_real
     n = len(g)
     out = [None] * n
     update = dcm.update
+    s = imu_log.initial_state(as_imu_log(log), params)
     t0 = time.perf_counter()
-    s = dcm.initial_state(a[0], m[0], params)
     for k in range(n):
         s = update(s, g[k], a[k], m[k], dts[k], params)
         out[k] = s.r
@@ -254,14 +268,8 @@ QUICK_GRIDS = {
 # -- metrics ------------------------------------------------------------------------------
 
 def errors(log, q_est):
-    sel = log['t'] >= log['t'][0] + SKIP_S
-    true = np.array([quat_to_euler(q) for q in log['q_true'][sel]])
-    est = np.array([quat_to_euler(q) for q in q_est[sel]])
-    d = (est - true + math.pi) % (2 * math.pi) - math.pi
-    rms = np.degrees(np.sqrt(np.mean(d ** 2, axis=0)))
-    return {'roll_deg': float(rms[0]), 'pitch_deg': float(rms[1]), 'yaw_deg': float(rms[2]),
-            'total_deg': float(np.sqrt(np.sum(rms ** 2))),
-            'max_tilt_err_deg': float(np.degrees(np.abs(d[:, :2]).max()))}
+    """imu_log.score of x, y, z, w estimates: Euler RMS, total, tilt RMS / max after 5 s."""
+    return imu_log.score(as_imu_log(log), imu_log.quat_to_rot(q_est))
 
 
 def run(name, log, params):
@@ -276,6 +284,38 @@ def run_many(name, logs, params):
     """Mean of the per-log metrics over several logs (seeds)."""
     rs = [run(name, log, params) for log in logs]
     return {k: float(np.mean([r[k] for r in rs])) for k in rs[0]}
+
+
+def best_rates(runners, n, rounds=5):
+    """Samples/s of each runner (name -> callable returning the seconds of its per-sample loop
+    over n samples): the best of `rounds` rounds, the runners interleaved round by round (the
+    machine is shared: the best round is the least disturbed one, and load hits all alike)."""
+    best = {}
+    for _ in range(rounds):
+        for name, fn in runners.items():
+            best[name] = max(best.get(name, 0.0), n / fn())
+    return best
+
+
+def print_rates(rates, peers):
+    """One line per runner: samples/s and its ratio to each of `peers` (names in rates)."""
+    head = ''.join(f' {"x " + p:>22}' for p in peers)
+    print(f'  {"filter":24} {"samples/s":>10}{head}')
+    for name, v in rates.items():
+        print(f'  {name:24} {v:10.0f}' + ''.join(f' {v / rates[p]:22.1f}' for p in peers))
+
+
+SPEED_PEERS = ('ahrs.Mahony', 'ahrs.Madgwick', 'imufusion')
+
+
+def speed(log, rounds=5):
+    """best_rates of our default (robust), our thesis mode and the peers' defaults on log."""
+    runners = {'dcm robust (default)': lambda: run_dcm(log, dcm.DcmParams())[1],
+               'dcm thesis mode': lambda: run_dcm(log, dcm.DcmParams(mode='thesis'))[1]}
+    for name in SPEED_PEERS:
+        fn, make, _ = FILTERS[name]
+        runners[name] = (lambda fn=fn, make=make: fn(log, make())[1])
+    return best_rates(runners, len(log['t']), rounds)
 
 
 def frame_check():
@@ -324,19 +364,27 @@ def main():
                 results[(logname, name, variant)] = run_many(name, lgs, params)
 
     ours = {lg: results[(lg, 'dcm (ours)', 'tuned')] for lg in logs}
-    mahony_sps = results[('rig', 'ahrs.Mahony', 'default')]['samples_per_s']
     hdr = (f'{"log":5} {"filter":14} {"gains":8} {"roll":>7} {"pitch":>7} {"yaw":>7} '
-           f'{"total":>7} {"tot/ours":>8} {"max tilt":>8} {"samples/s":>10} {"ours/it":>7}')
-    print(f'\nRMS errors [deg] after the first 5 s, mean over seeds {seeds}; ratios against '
-          'our tuned DCM')
+           f'{"total":>7} {"tot/ours":>8} {"tilt":>7} {"maxtilt":>7} {"samples/s":>10} '
+           f'{"ours/it":>7}')
+    print(f'\nRMS errors [deg] after the first {SKIP_S:g} s (start: mean of the first '
+          f'{imu_log.INIT_S:g} s), mean over seeds {seeds}; ratios against our tuned DCM')
     print(hdr)
     print('-' * len(hdr))
     for (lg, name, variant), r in results.items():
         ratio = r['total_deg'] / ours[lg]['total_deg']
-        speed = ours[lg]['samples_per_s'] / r['samples_per_s']
+        sp = ours[lg]['samples_per_s'] / r['samples_per_s']
         print(f'{lg:5} {name:14} {variant:8} {r["roll_deg"]:7.3f} {r["pitch_deg"]:7.3f} '
               f'{r["yaw_deg"]:7.3f} {r["total_deg"]:7.3f} {ratio:8.2f} '
-              f'{r["max_tilt_err_deg"]:8.2f} {r["samples_per_s"]:10.0f} {speed:7.2f}')
+              f'{r["tilt_rms_deg"]:7.3f} {r["tilt_max_deg"]:7.2f} {r["samples_per_s"]:10.0f} '
+              f'{sp:7.2f}')
+    rig0 = logs['rig'][0]
+    n20 = int(np.sum(rig0['t'] - rig0['t'][0] < 20.0))
+    speed_log = {k: v[:n20] if isinstance(v, np.ndarray) else v for k, v in rig0.items()}
+    rates = speed(speed_log)
+    print(f'\nsamples/s, best of 5 interleaved rounds on 20 s of rig seed {seeds[0]} '
+          '(with magnetometer: 9-axis updates):')
+    print_rates(rates, SPEED_PEERS)
     print('\ntuned gains (grid search on separate rig and rigc logs, seeds 11 and 12):')
     for name, p in tuned.items():
         print(f'  {name}: {p}')
@@ -347,12 +395,14 @@ def main():
           f'(bias std {CAL_ACCEL_BIAS} m/s^2); free = free flight, accel sees thrust only')
     print(f'\nrig log: our DCM total {ours["rig"]["total_deg"]:.3f} deg tuned / '
           f'{dcm_def["total_deg"]:.3f} default vs best peer {min(peers_rig):.3f} deg; '
-          f'{dcm_def["samples_per_s"] / mahony_sps:.1f}x ahrs Mahony samples/s')
+          f'{rates["dcm robust (default)"] / rates["ahrs.Mahony"]:.1f}x ahrs Mahony samples/s '
+          '(best of 5)')
     out = {
-        'duration_s': args.duration, 'skip_s': SKIP_S, 'seeds': seeds, 'frame_check_yaw_deg': yaws,
-        'tuned_gains': tuned,
+        'duration_s': args.duration, 'skip_s': SKIP_S, 'init_s': imu_log.INIT_S, 'seeds': seeds,
+        'frame_check_yaw_deg': yaws, 'tuned_gains': tuned,
         'results': [{'log': lg, 'filter': name, 'gains': v, **r}
                     for (lg, name, v), r in results.items()],
+        'samples_per_s_best_of_5': rates,
         'wall_s': time.time() - t_start,
     }
     path = ROOT / 'out' / 'bench' / 'bench_attitude.json'

@@ -10,14 +10,18 @@ Logs (quad_attitude.imu_log format, FLU body / ENU world):
   and free-flight logs of bench_attitude.py (seeds 0..2, 60 s, with magnetometer);
 * any file given with ``--log PATH`` (EuRoC folder, rosbag2 with /imu/data_raw, .npz, .csv).
 
-Every filter gets the same samples and the same initial attitude (the mean of the first
-0.25 s of accelerometer and magnetometer, as dcm_node). Scores after the first 5 s: tilt RMS
-(angle between the estimated and the true world-up; yaw-free, so valid against a motion-capture
+Start and scores: the convention of quad_attitude.imu_log, shared with bench_attitude.py (so
+a quad_sim log gets the same figure in both). Every filter gets the same samples and starts
+from the same attitude, the mean of the first 0.25 s of accelerometer and magnetometer
+(imu_log.initial_state, as dcm_node's init_average; imufusion starts itself), and runs over
+all samples from the first. imu_log.score rates it after the first 5 s: tilt RMS (angle
+between the estimated and the true world-up; yaw-free, so valid against a motion-capture
 world of arbitrary heading) and, for logs with a magnetometer, the total RMS of the ZYX Euler
-errors (sqrt(roll^2 + pitch^2 + yaw^2)), as in bench_attitude.py. Samples/s: the per-sample
-update loop only, per log, and best of 5 interleaved rounds on 20 s of the first log (the
-figure to compare: the machine is shared). "ratio" columns divide by our default on the same
-log in the same run.
+errors (sqrt(roll^2 + pitch^2 + yaw^2)). Samples/s: the per-sample update loop only, per log,
+and best of 5 interleaved rounds on 20 s of the first log and, with the quad_sim logs, of a
+rig log with magnetometer (the figures to compare: the machine is shared), with the ratios to
+ahrs Mahony, ahrs Madgwick and imufusion (defaults) in the same run. "ratio" columns of the
+error table divide by our default on the same log in the same run.
 
 Peers: ahrs Mahony (default k_P 1, k_I 0.3, and k_P 0.5 / k_I 0.1, the gains tuned on the
 EuRoC log in issue 13), ahrs Madgwick (default, and beta 0.15), imufusion (default, and
@@ -34,15 +38,14 @@ import sys
 import time
 
 from ahrs.filters import Madgwick, Mahony
-from bench_attitude import Q_NWU_TO_ENU, qmul_xyzw
+from bench_attitude import best_rates, print_rates, Q_NWU_TO_ENU, qmul_xyzw
 import imufusion
 import numpy as np
 from quad_attitude import dcm, imu_log
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 EUROC = ROOT / '..' / 'shared' / 'data' / 'euroc_v101_micro'
-SKIP_S = 5.0
-INIT_S = 0.25
+SKIP_S = imu_log.SKIP_S
 
 
 def _mag_rows(log):
@@ -50,14 +53,6 @@ def _mag_rows(log):
     if log.mag is None:
         return [None] * n
     return [None if not np.all(np.isfinite(m)) else m for m in log.mag]
-
-
-def _initial(log, params=dcm.DcmParams()):
-    k = max(1, int(np.sum(log.t - log.t[0] < INIT_S)))
-    mag = None
-    if log.mag is not None and np.any(np.isfinite(log.mag[:k, 0])):
-        mag = np.nanmean(log.mag[:k], axis=0)
-    return dcm.initial_state(log.accel[:k].mean(axis=0), mag, params)
 
 
 def _dts(log):
@@ -71,7 +66,7 @@ def run_dcm(log, params):
     n = len(g)
     out = [None] * n
     update = dcm.update
-    s = _initial(log, params)
+    s = imu_log.initial_state(log, params)
     t0 = time.perf_counter()
     for k in range(n):
         s = update(s, g[k], a[k], m[k], dts[k], params)
@@ -95,7 +90,7 @@ def _run_ahrs(f, q, log, dt):
 def run_mahony(log, params):
     dt = float(np.median(np.diff(log.t)))
     f = Mahony(frequency=1.0 / dt, **params)
-    q = dcm.quat_from_matrix(dcm.matrix(_initial(log)))
+    q = dcm.quat_from_matrix(dcm.matrix(imu_log.initial_state(log)))
     q = np.array([q[3], q[0], q[1], q[2]])        # ENU, field reference +y
     out, el = _run_ahrs(f, q, log, dt)
     return imu_log.quat_to_rot(out[:, [1, 2, 3, 0]]), el
@@ -104,7 +99,8 @@ def run_mahony(log, params):
 def run_madgwick(log, params):
     dt = float(np.median(np.diff(log.t)))
     f = Madgwick(frequency=1.0 / dt, **params)
-    q0 = qmul_xyzw(Q_NWU_TO_ENU * [-1, -1, -1, 1], dcm.quat_from_matrix(dcm.matrix(_initial(log))))
+    q0 = qmul_xyzw(Q_NWU_TO_ENU * [-1, -1, -1, 1],
+                   dcm.quat_from_matrix(dcm.matrix(imu_log.initial_state(log))))
     q = np.array([q0[3], q0[0], q0[1], q0[2]])    # NWU
     out, el = _run_ahrs(f, q, log, dt)
     enu = np.array([qmul_xyzw(Q_NWU_TO_ENU, [x[1], x[2], x[3], x[0]]) for x in out])
@@ -150,21 +146,6 @@ FILTERS = [
 OURS = FILTERS[0][0]
 
 
-def score(log, rs):
-    sel = log.t >= log.t[0] + SKIP_S
-    tilt = imu_log.tilt_error_deg(rs[sel], log.q_true[sel])
-    res = {'tilt_rms_deg': float(np.sqrt(np.mean(tilt ** 2))), 'tilt_max_deg': float(tilt.max())}
-    if log.mag is not None:
-        rt = imu_log.quat_to_rot(log.q_true[sel])
-        te = np.array([dcm.euler_zyx(r) for r in rt])
-        ee = np.array([dcm.euler_zyx(r) for r in rs[sel]])
-        d = (ee - te + math.pi) % (2 * math.pi) - math.pi
-        rms = np.degrees(np.sqrt(np.mean(d ** 2, axis=0)))
-        res.update(roll_deg=float(rms[0]), pitch_deg=float(rms[1]), yaw_deg=float(rms[2]),
-                   total_deg=float(np.sqrt(np.sum(rms ** 2))))
-    return res
-
-
 def causes(log):
     """Figures behind the errors: accel magnitude, start-up vs in-flight gyro bias, accel
     direction against the truth's up."""
@@ -172,7 +153,7 @@ def causes(log):
     an = np.linalg.norm(log.accel, axis=1)
     out['accel_norm_pct_1_50_99'] = [float(x) for x in np.percentile(an, [1, 50, 99])]
     out['accel_norm_std'] = float(an.std())
-    st = _initial(log)
+    st = imu_log.initial_state(log)
     dts = _dts(log)
     for k in range(len(log.t)):
         st = dcm.update(st, log.gyro[k], log.accel[k], None, dts[k],
@@ -213,15 +194,14 @@ def causes(log):
     return out
 
 
+SPEED_PEERS = ('ahrs.Mahony default', 'ahrs.Madgwick default', 'imufusion default')
+
+
 def speed(log, rounds=5):
     """Best-of-`rounds` samples/s of each filter, the filters interleaved round by round
-    (the machine is shared: the best round is the least disturbed one)."""
-    best = {}
-    for _ in range(rounds):
-        for fname, fn, params in FILTERS:
-            _, el = fn(log, params)
-            best[fname] = max(best.get(fname, 0.0), len(log.t) / el)
-    return best
+    (bench_attitude.best_rates)."""
+    return best_rates({fname: (lambda fn=fn, params=params: fn(log, params)[1])
+                       for fname, fn, params in FILTERS}, len(log.t), rounds)
 
 
 def sim_logs(seeds, duration):
@@ -268,7 +248,7 @@ def main():
                 if lg.q_true is None:
                     continue
                 r, el = fn(lg, params)
-                res = score(lg, r)
+                res = imu_log.score(lg, r)
                 res['samples_per_s'] = len(lg.t) / el
                 rs.append(res)
             if rs:
@@ -286,12 +266,15 @@ def main():
         print(f'{gname:10} {fname:22} {r["tilt_rms_deg"]:6.3f} '
               f'{r["tilt_rms_deg"] / o["tilt_rms_deg"]:6.2f} {tot_s} {r["tilt_max_deg"]:7.2f} '
               f'{r["samples_per_s"]:10.0f} {o["samples_per_s"] / r["samples_per_s"]:7.1f}')
-    lg0 = next(iter(groups.values()))[0].crop(0.0, 20.0)
-    sps = speed(lg0)
-    m = sps['ahrs.Mahony default']
-    print(f'\nsamples/s, best of 5 interleaved rounds on {lg0.name}:')
-    for fname, v in sps.items():
-        print(f'  {fname:22} {v:10.0f}  {v / m:6.1f}x ahrs.Mahony default')
+    speed_logs = [next(iter(groups.values()))[0].crop(0.0, 20.0)]
+    if 'rig' in groups and speed_logs[0].mag is None:
+        speed_logs.append(groups['rig'][0].crop(0.0, 20.0))
+    sps = {}
+    for lg in speed_logs:
+        sps[lg.name] = speed(lg)
+        kind = '9-axis updates' if lg.mag is not None else 'no magnetometer: 6-axis updates'
+        print(f'\nsamples/s, best of 5 interleaved rounds on {lg.name} ({kind}), and ratios:')
+        print_rates(sps[lg.name], SPEED_PEERS)
     cause = {}
     for gname, logs in groups.items():
         if logs[0].q_true is not None:

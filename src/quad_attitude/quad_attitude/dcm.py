@@ -37,6 +37,8 @@ Algorithm, per sample (thesis eq. 3.32-3.49):
 The core is written with plain floats: for 3x3 matrices that is several times faster per
 sample in CPython than small numpy arrays, and keeps ``update`` free of allocation beyond the
 returned state. ``update(state, gyro, accel, mag, dt, params) -> state`` never mutates its input.
+``update`` runs fast forms of the per-sample code (see its docstring); ``_update_robust`` and
+``_update_thesis`` are the readable reference implementations they are tested against.
 """
 from dataclasses import dataclass
 import math
@@ -101,6 +103,41 @@ class DcmParams:
     ki_rate_band: float = 0.3      # |omega| at which the bias integral stops [rad/s]
     k_align: float = 6.0           # accelerometer misalignment adaptation gain [1/rad]
     align_limit: float = 0.05      # max accelerometer misalignment estimate per axis [rad]
+
+    def __post_init__(self):
+        # constants of update's fast paths, derived once (attributes, not dataclass fields)
+        object.__setattr__(self, '_fast', _fast_constants(self))
+        object.__setattr__(self, '_thesis', _thesis_constants(self))
+
+
+def _fast_constants(p):
+    """The constants ``update`` unpacks per sample in robust mode, or None (thesis mode, or
+    parameters the fast path cannot take, e.g. a zero divisor: the reference runs then)."""
+    if p.mode == 'thesis':
+        return None
+    try:
+        an, ae, dec = p.accel_noise, p.accel_error_ref, p.declination
+        return (1.0 / p.gravity, 1.0 / p.accel_weight_band, float(p.trust_tau),
+                1.0 / p.trust_tau, float(p.startup_time), 1.0 / (an * an), 1.0 / (ae * ae),
+                float(p.kp_min), p.kp_rp - p.kp_min, float(p.ki_rp), float(p.ki_yaw),
+                1.0 / p.ki_rate_band, -p.k_align, float(p.align_limit), -p.align_limit,
+                bool(p.use_mag), float(p.kp_yaw), math.cos(dec), math.sin(dec),
+                float(p.integral_limit), -p.integral_limit, bool(p.second_order))
+    except (ArithmeticError, TypeError, ValueError):
+        return None
+
+
+def _thesis_constants(p):
+    """The constants of ``_thesis_fast`` (thesis mode), or None (then ``_update_thesis``)."""
+    if p.mode != 'thesis':
+        return None
+    try:
+        return (p.accel_lpf_tau, p.gravity, p.accel_weight_band, p.kp_rp, p.ki_rp,
+                bool(p.use_mag), p.kp_yaw, p.ki_yaw, math.sin(p.declination),
+                math.cos(p.declination), p.integral_limit, -p.integral_limit,
+                bool(p.second_order))
+    except (ArithmeticError, TypeError, ValueError):
+        return None
 
 
 MODES = ('robust', 'thesis')
@@ -184,6 +221,11 @@ def state_from_matrix(r: np.ndarray, omega_i=(0.0, 0.0, 0.0),
                     tuple(float(v) for v in accel_f), (0.0, 0.0, 0.0), 1.0)
 
 
+_new = tuple.__new__   # DcmState without NamedTuple's Python-level __new__
+_THESIS_TAIL = tuple(DcmState._field_defaults[f] for f in DcmState._fields[5:])
+_sqrt = math.sqrt
+
+
 def update(state: DcmState, gyro: Sequence[float], accel: Sequence[float],
            mag: Optional[Sequence[float]], dt: float,
            params: DcmParams = DcmParams()) -> DcmState:
@@ -192,11 +234,284 @@ def update(state: DcmState, gyro: Sequence[float], accel: Sequence[float],
     ``mag = None`` skips the yaw correction for this sample. ``dt`` [s] must be > 0; inputs
     must be finite (see ``sample_problem``). ``params.mode`` selects the robust (default) or
     the thesis (eq. 3.32-3.49) drift correction; both share the kinematics.
-    """
-    if params.mode == 'thesis':
-        return _update_thesis(state, gyro, accel, mag, dt, params)
-    return _update_robust(state, gyro, accel, mag, dt, params)
 
+    Implementation: the robust mode runs below, a fast form of ``_update_robust`` (the
+    readable reference, same equations): the constants derived once per DcmParams, the
+    state unpacked in one statement and built without NamedTuple's Python-level ``__new__``,
+    reciprocals instead of divisions, no stores in clamps that do not bite, the start-up
+    bookkeeping out of line, the second-order kinematics as ``R M`` with
+    ``M = I + S + S^2/2`` built once. It differs from the reference by rounding only
+    (test_dcm_fast.py: <= 1e-12 on the real EuRoC flight, simulated logs, up to 44 rad/s).
+    The thesis mode runs ``_thesis_fast``, ``_update_thesis`` with the same floating-point
+    operations in the same order (bit-identical, also checked there).
+    """
+    try:
+        k = params._fast
+    except AttributeError:      # not a DcmParams: the readable implementations
+        if params.mode == 'thesis':
+            return _update_thesis(state, gyro, accel, mag, dt, params)
+        return _update_robust(state, gyro, accel, mag, dt, params)
+    if k is None:
+        k = params._thesis
+        if k is not None:
+            return _thesis_fast(state, gyro, accel, mag, dt, k)
+        if params.mode == 'thesis':
+            return _update_thesis(state, gyro, accel, mag, dt, params)
+        return _update_robust(state, gyro, accel, mag, dt, params)
+    (inv_g, inv_band, tau, inv_tau, t_start, c_vib, c_err, kp_min, dkp, ki_rp, ki_yaw,
+     inv_rate, nk_align, la, nla, use_mag, kp_yaw, cdec, sdec, lim, nlim, second) = k
+    ((r00, r01, r02, r10, r11, r12, r20, r21, r22), (oix, oiy, oiz), _, _, _, t, vib, err, glp,
+     still_sum, still_n, (dlx, dly, dlz), (mx_, my_, mz_)) = state
+    gx, gy, gz = gyro
+    ax, ay, az = accel
+    t += dt
+    an = _sqrt(ax * ax + ay * ay + az * az)
+    dev = an * inv_g - 1.0
+    # thesis magnitude weight clip(1 - |dev| / band, 0, 1) (1 - |dev| / band <= 1 always)
+    if dev < 0.0:
+        wm = 1.0 + dev * inv_band
+    else:
+        wm = 1.0 - dev * inv_band
+    if wm < 0.0:
+        wm = 0.0
+    # e_rp = (u + delta x u) x r_z, u = a / |a|
+    if an > 1e-6:
+        ia = 1.0 / an
+        vx = (ax + dly * az - dlz * ay) * ia
+        vy = (ay + dlz * ax - dlx * az) * ia
+        vz = (az + dlx * ay - dly * ax) * ia
+        ex = vy * r22 - vz * r21
+        ey = vz * r20 - vx * r22
+        ez = vx * r21 - vy * r20
+    else:
+        ex = ey = ez = 0.0
+    # trust statistics
+    al = dt * inv_tau if dt < tau else 1.0
+    vib += al * (dev * dev - vib)
+    mx_ += al * (ex - mx_)
+    my_ += al * (ey - my_)
+    mz_ += al * (ez - mz_)
+    ux, uy, uz = ex - mx_, ey - my_, ez - mz_
+    err += al * (ux * ux + uy * uy + uz * uz - err)
+    if t > t_start:
+        w = wm / (1.0 + vib * c_vib + err * c_err)
+        kp_e = kp_min * wm + dkp * w
+        wx, wy, wz = gx + oix, gy + oiy, gz + oiz
+        wr = 1.0 - _sqrt(wx * wx + wy * wy + wz * wz) * inv_rate
+        if wr < 0.0:
+            wr = 0.0
+        wr = w + (1.0 - w) * wr
+        kiy = ki_yaw * wr
+        if nk_align != 0.0:
+            ka = nk_align * w * dt
+            dlx += ka * (wy * ez - wz * ey)
+            dly += ka * (wz * ex - wx * ez)
+            dlz += ka * (wx * ey - wy * ex)
+            if dlx > la:
+                dlx = la
+            elif dlx < nla:
+                dlx = nla
+            if dly > la:
+                dly = la
+            elif dly < nla:
+                dly = nla
+            if dlz > la:
+                dlz = la
+            elif dlz < nla:
+                dlz = nla
+        if still_n == 0:     # start-up over with the average still open: it is the bias
+            oix, oiy, oiz = _startup_bias(still_sum, oix, oiy, oiz, lim)
+            still_n = -1
+        ki_e = ki_rp * w * wr * dt
+        oix += ki_e * ex
+        oiy += ki_e * ey
+        oiz += ki_e * ez
+    else:
+        # start-up (see _update_robust): fast P gain, no integral, the still gyro averaged
+        kp_e, w, kiy = params.kp_startup * wm, wm, 0.0
+        if still_n == 0:
+            st = _startup_average(glp, still_sum, gx, gy, gz, dev, dt, t, params.still_rate)
+            glp, still_sum = st[0], st[1]
+            if st[2]:     # motion: the average is closed, it is the bias
+                oix, oiy, oiz = _startup_bias(still_sum, oix, oiy, oiz, lim)
+                still_n = -1
+    px, py, pz = kp_e * ex, kp_e * ey, kp_e * ez
+    if use_mag and mag is not None:
+        mx, my, mz = mag
+        hx = r00 * mx + r01 * my + r02 * mz
+        hy = r10 * mx + r11 * my + r12 * mz
+        hn = _sqrt(hx * hx + hy * hy)
+        if hn > 0.0:
+            e_w = (hx * cdec - hy * sdec) / hn
+            kpy, kiy = kp_yaw * e_w, kiy * e_w * dt
+            px += kpy * r20
+            py += kpy * r21
+            pz += kpy * r22
+            oix += kiy * r20
+            oiy += kiy * r21
+            oiz += kiy * r22
+    if oix > lim:
+        oix = lim
+    elif oix < nlim:
+        oix = nlim
+    if oiy > lim:
+        oiy = lim
+    elif oiy < nlim:
+        oiy = nlim
+    if oiz > lim:
+        oiz = lim
+    elif oiz < nlim:
+        oiz = nlim
+    wx, wy, wz = gx + oix, gy + oiy, gz + oiz
+    dx, dy, dz = (wx + px) * dt, (wy + py) * dt, (wz + pz) * dt
+    if not second:      # first-order kinematics (eq. 3.32): the reference _propagate
+        return _new(DcmState, (_propagate(r00, r01, r02, r10, r11, r12, r20, r21, r22, dx, dy,
+                                          dz, False), (oix, oiy, oiz), (ax, ay, az),
+                               (wx, wy, wz), w, t, vib, err, glp, still_sum, still_n,
+                               (dlx, dly, dlz), (mx_, my_, mz_)))
+    # Kinematics: R <- R M, M = I + S(d) + S(d)^2/2 (S^2 = d d^T - |d|^2 I); rows X, Y only.
+    hx, hy = 0.5 * dx, 0.5 * dy
+    pxx, pyy, pzz = hx * dx, hy * dy, 0.5 * dz * dz
+    pxy, pxz, pyz = hx * dy, hx * dz, hy * dz
+    m00, m11, m22 = 1.0 - pyy - pzz, 1.0 - pxx - pzz, 1.0 - pxx - pyy
+    m01, m10, m02, m20, m12, m21 = pxy - dz, pxy + dz, pxz + dy, pxz - dy, pyz - dx, pyz + dx
+    a00 = r00 * m00 + r01 * m10 + r02 * m20
+    a01 = r00 * m01 + r01 * m11 + r02 * m21
+    a02 = r00 * m02 + r01 * m12 + r02 * m22
+    a10 = r10 * m00 + r11 * m10 + r12 * m20
+    a11 = r10 * m01 + r11 * m11 + r12 * m21
+    a12 = r10 * m02 + r11 * m12 + r12 * m22
+    # Orthogonalisation (X.Y error split), Z = X x Y, Taylor renormalisation (as _propagate).
+    e = 0.5 * (a00 * a10 + a01 * a11 + a02 * a12)
+    x0, x1, x2 = a00 - e * a10, a01 - e * a11, a02 - e * a12
+    y0, y1, y2 = a10 - e * a00, a11 - e * a01, a12 - e * a02
+    z0, z1, z2 = x1 * y2 - x2 * y1, x2 * y0 - x0 * y2, x0 * y1 - x1 * y0
+    e = 1.5 - 0.5 * (x0 * x0 + x1 * x1 + x2 * x2)
+    x0, x1, x2 = e * x0, e * x1, e * x2
+    e = 1.5 - 0.5 * (y0 * y0 + y1 * y1 + y2 * y2)
+    y0, y1, y2 = e * y0, e * y1, e * y2
+    e = 1.5 - 0.5 * (z0 * z0 + z1 * z1 + z2 * z2)
+    return _new(DcmState, ((x0, x1, x2, y0, y1, y2, e * z0, e * z1, e * z2), (oix, oiy, oiz),
+                           (ax, ay, az), (wx, wy, wz), w, t, vib, err, glp, still_sum, still_n,
+                           (dlx, dly, dlz), (mx_, my_, mz_)))
+
+
+def _thesis_fast(state, gyro, accel, mag, dt, k):
+    """``_update_thesis`` with ``_propagate`` inlined and the parameters unpacked once: the
+    same floating-point operations in the same order, so bit-identical (test_dcm_fast.py)."""
+    (tau, gravity, band, kp, ki, use_mag, kp_yaw, ki_yaw, cx, cy, lim, nlim, second) = k
+    (r00, r01, r02, r10, r11, r12, r20, r21, r22), (oix, oiy, oiz), (fx, fy, fz) = state[:3]
+    gx, gy, gz = gyro
+    ax, ay, az = accel
+    if tau > 0.0:
+        alpha = 1.0 - math.exp(-dt / tau)
+        fx += alpha * (ax - fx)
+        fy += alpha * (ay - fy)
+        fz += alpha * (az - fz)
+    else:
+        fx, fy, fz = ax, ay, az
+    w = 1.0 - _sqrt(ax * ax + ay * ay + az * az) / gravity
+    w = 1.0 - (-w if w < 0.0 else w) / band
+    if w < 0.0:
+        w = 0.0
+    elif w > 1.0:
+        w = 1.0
+    fn = _sqrt(fx * fx + fy * fy + fz * fz)
+    if w > 0.0 and fn > 1e-6:
+        ux, uy, uz = fx / fn, fy / fn, fz / fn
+        ex = (uy * r22 - uz * r21) * w
+        ey = (uz * r20 - ux * r22) * w
+        ez = (ux * r21 - uy * r20) * w
+    else:
+        ex = ey = ez = 0.0
+    px, py, pz = kp * ex, kp * ey, kp * ez
+    ix, iy, iz = ki * ex, ki * ey, ki * ez
+    if mag is not None and use_mag:
+        mx, my, mz = mag
+        hx = r00 * mx + r01 * my + r02 * mz
+        hy = r10 * mx + r11 * my + r12 * mz
+        hn = _sqrt(hx * hx + hy * hy)
+        if hn > 0.0:
+            e_w = (hx * cy - hy * cx) / hn
+            kpy, kiy = kp_yaw * e_w, ki_yaw * e_w
+            px += kpy * r20
+            py += kpy * r21
+            pz += kpy * r22
+            ix += kiy * r20
+            iy += kiy * r21
+            iz += kiy * r22
+    oix = min(max(oix + ix * dt, nlim), lim)
+    oiy = min(max(oiy + iy * dt, nlim), lim)
+    oiz = min(max(oiz + iz * dt, nlim), lim)
+    wx, wy, wz = gx + oix, gy + oiy, gz + oiz
+    dx, dy, dz = (wx + px) * dt, (wy + py) * dt, (wz + pz) * dt
+    # _propagate, inlined
+    a00 = r00 + r01 * dz - r02 * dy
+    a01 = r01 - r00 * dz + r02 * dx
+    a02 = r02 + r00 * dy - r01 * dx
+    a10 = r10 + r11 * dz - r12 * dy
+    a11 = r11 - r10 * dz + r12 * dx
+    a12 = r12 + r10 * dy - r11 * dx
+    if second:
+        h = 0.5 * (dx * dx + dy * dy + dz * dz)
+        u0 = 0.5 * (r00 * dx + r01 * dy + r02 * dz)
+        u1 = 0.5 * (r10 * dx + r11 * dy + r12 * dz)
+        a00 += u0 * dx - h * r00
+        a01 += u0 * dy - h * r01
+        a02 += u0 * dz - h * r02
+        a10 += u1 * dx - h * r10
+        a11 += u1 * dy - h * r11
+        a12 += u1 * dz - h * r12
+    e = 0.5 * (a00 * a10 + a01 * a11 + a02 * a12)
+    x0, x1, x2 = a00 - e * a10, a01 - e * a11, a02 - e * a12
+    y0, y1, y2 = a10 - e * a00, a11 - e * a01, a12 - e * a02
+    z0, z1, z2 = x1 * y2 - x2 * y1, x2 * y0 - x0 * y2, x0 * y1 - x1 * y0
+    e = 0.5 * (3.0 - (x0 * x0 + x1 * x1 + x2 * x2))
+    x0, x1, x2 = e * x0, e * x1, e * x2
+    e = 0.5 * (3.0 - (y0 * y0 + y1 * y1 + y2 * y2))
+    y0, y1, y2 = e * y0, e * y1, e * y2
+    e = 0.5 * (3.0 - (z0 * z0 + z1 * z1 + z2 * z2))
+    return _new(DcmState, ((x0, x1, x2, y0, y1, y2, e * z0, e * z1, e * z2), (oix, oiy, oiz),
+                           (fx, fy, fz), (wx, wy, wz), w) + _THESIS_TAIL)
+
+
+def _startup_average(glp, still_sum, gx, gy, gz, dev, dt, t, still_rate):
+    """The start-up gyro average of _update_robust, one sample: (gyro_lp, still_sum, closed)."""
+    if glp is None:
+        glp = (gx, gy, gz)
+    else:
+        ag = dt / STILL_TAU if dt < STILL_TAU else 1.0
+        glp = (glp[0] + ag * (gx - glp[0]), glp[1] + ag * (gy - glp[1]),
+               glp[2] + ag * (gz - glp[2]))
+    close = False
+    if abs(dev) < 0.1:
+        c, q, b, bt = still_sum[0:4], still_sum[4:8], still_sum[8:12], still_sum[12]
+        n = c[3] + q[3] + b[3]
+        if n >= 10:
+            mx = (c[0] + q[0] + b[0]) / n
+            my = (c[1] + q[1] + b[1]) / n
+            mz = (c[2] + q[2] + b[2]) / n
+            close = _norm3(glp[0] - mx, glp[1] - my, glp[2] - mz) > still_rate
+        if not close:
+            b = (b[0] + gx, b[1] + gy, b[2] + gz, b[3] + 1)
+            if t - bt >= STILL_BLOCK:
+                c = (c[0] + q[0], c[1] + q[1], c[2] + q[2], c[3] + q[3])
+                q, b, bt = b, (0.0, 0.0, 0.0, 0), t
+            still_sum = c + q + b + (bt,)
+    return glp, still_sum, close
+
+
+def _startup_bias(still_sum, oix, oiy, oiz, lim):
+    """omega_I from a closed start-up average (unchanged if it holds < STILL_MIN samples)."""
+    n = still_sum[3]
+    if n >= STILL_MIN:
+        oix = min(max(-still_sum[0] / n, -lim), lim)
+        oiy = min(max(-still_sum[1] / n, -lim), lim)
+        oiz = min(max(-still_sum[2] / n, -lim), lim)
+    return oix, oiy, oiz
+
+
+# -- reference implementations (readable; update's robust path must equal _update_robust) -
 
 def _update_thesis(state: DcmState, gyro: Sequence[float], accel: Sequence[float],
                    mag: Optional[Sequence[float]], dt: float,

@@ -28,14 +28,26 @@ Importers:
   optionally ``/imu/mag`` (held to the IMU stamps) and ``/sim/ground_truth``
   (nav_msgs/Odometry) or ``/ground_truth`` (Odometry or PoseStamped) as truth.
 * ``read(path)``: by extension / layout.
+
+Scoring convention of the offline comparisons (bench/bench_attitude*.py, one for all logs and
+filters): ``initial_state`` starts from the mean accelerometer and magnetometer of the first
+``INIT_S`` = 0.25 s (dcm_node's ``init_average``; one sample can be off by degrees, and in
+quad_sim's free flight the first one is taken in free fall), every filter then runs over all
+samples from the first, and ``score`` rates the estimates from ``SKIP_S`` = 5 s on.
 """
 from dataclasses import dataclass
+import math
 import pathlib
 from typing import Optional
 
 import numpy as np
 from quad_common import rotations as rot
 from quad_common.stamps import header_s
+
+from . import dcm
+
+INIT_S = 0.25   # initial attitude: mean of the samples of the first INIT_S [s]
+SKIP_S = 5.0    # scores from SKIP_S after the first sample [s]
 
 R_FLU_IMU = np.array([[0.0, 0.0, 1.0], [0.0, -1.0, 0.0], [1.0, 0.0, 0.0]])
 
@@ -192,3 +204,34 @@ def tilt_error_deg(r_est, q_true):
     r_true = quat_to_rot(q_true)
     c = np.clip(np.sum(np.asarray(r_est)[:, 2, :] * r_true[:, 2, :], axis=1), -1.0, 1.0)
     return np.degrees(np.arccos(c))
+
+
+def initial_state(log: ImuLog, params: dcm.DcmParams = dcm.DcmParams(),
+                  init_s: float = INIT_S) -> dcm.DcmState:
+    """The common start: dcm.initial_state of the mean accelerometer and magnetometer (NaN
+    rows ignored) of the samples with t - t[0] < init_s (at least the first one)."""
+    k = max(1, int(np.sum(log.t - log.t[0] < init_s)))
+    mag = None
+    if log.mag is not None and np.any(np.isfinite(log.mag[:k, 0])):
+        mag = np.nanmean(log.mag[:k], axis=0)
+    return dcm.initial_state(log.accel[:k].mean(axis=0), mag, params)
+
+
+def score(log: ImuLog, r_est, skip_s: float = SKIP_S) -> dict:
+    """Errors of N x 3 x 3 estimates (body -> world) against ``log.q_true`` over
+    t - t[0] >= skip_s [deg]: ``tilt_rms_deg`` / ``tilt_max_deg`` (angle between the
+    estimated and the true world-up, yaw-free: valid against a motion-capture world of any
+    heading) and, for a log with a magnetometer, the RMS ZYX Euler errors ``roll_deg``,
+    ``pitch_deg``, ``yaw_deg`` and ``total_deg`` = sqrt(roll^2 + pitch^2 + yaw^2)."""
+    sel = log.t >= log.t[0] + skip_s
+    r_est = np.asarray(r_est)
+    tilt = tilt_error_deg(r_est[sel], log.q_true[sel])
+    res = {'tilt_rms_deg': float(np.sqrt(np.mean(tilt ** 2))), 'tilt_max_deg': float(tilt.max())}
+    if log.mag is not None:
+        te = np.array([dcm.euler_zyx(r) for r in quat_to_rot(log.q_true[sel])])
+        ee = np.array([dcm.euler_zyx(r) for r in r_est[sel]])
+        d = (ee - te + math.pi) % (2 * math.pi) - math.pi
+        rms = np.degrees(np.sqrt(np.mean(d ** 2, axis=0)))
+        res.update(roll_deg=float(rms[0]), pitch_deg=float(rms[1]), yaw_deg=float(rms[2]),
+                   total_deg=float(np.sqrt(np.sum(rms ** 2))))
+    return res
