@@ -12,6 +12,7 @@
   <exec_depend>quad_interfaces</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <!-- pid_design: scipy.signal; its optional plot: matplotlib; imu_log.read_bag: rosbags -->
   <exec_depend>python3-scipy</exec_depend>

@@ -22,6 +22,7 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
+            'autopilot_node = quad_attitude.autopilot_node:main',
             'dcm_node = quad_attitude.dcm_node:main',
             'controller_node = quad_attitude.controller_node:main',
             'pid_design = quad_attitude.pid_design:main',

@@ -22,6 +22,7 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
+            'arm = quad_mavlink_bridge.arm:main',
             'bridge_node = quad_mavlink_bridge.bridge_node:main',
             'fake_autopilot = quad_mavlink_bridge.fake_autopilot:main',
         ],

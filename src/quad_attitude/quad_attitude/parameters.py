@@ -8,10 +8,11 @@ to rewrite them after changing a table). Defaults come from the cores' dataclass
 """
 import math
 
-from quad_common.params import Param
+from quad_common.params import defaults, Param
 
 from . import controller as ctl
 from . import dcm
+from .autopilot import AutopilotConfig
 from .estimator import EstimatorConfig
 from .supervisor import SOURCES, SupervisorConfig
 
@@ -241,3 +242,42 @@ def controller_config(values):
         failsafe_disarm_s=values['failsafe_disarm_s'], max_dt=values['max_dt'],
         pwm_min=values['pwm_min'])
     return params, sup, problems
+
+
+# autopilot_node: the reference and supervisor rows of controller_node, and its own.
+_AUTOPILOT_SHARED = ('yaw_mode', 'rc_sign', 'max_angle_deg', 'yaw_max_angle_deg', 'yaw_center_deg',
+                     'yaw_rate_max_deg', 'throttle_cutoff_us', 'attitude_source',
+                     'vision_timeout', 'vision_max_disagreement_deg',
+                     'vision_sustained_disagreement_deg', 'vision_sustained_s', 'vision_agree_s',
+                     'rc_timeout', 'attitude_timeout', 'failsafe_throttle_us',
+                     'failsafe_disarm_s', 'max_dt', 'status_rate_hz')
+_A = AutopilotConfig()
+AUTOPILOT_NODE = tuple(p for p in CONTROLLER_NODE if p.name in _AUTOPILOT_SHARED) + (
+    Param('correction_tau', _A.correction_tau, 'low-pass time constant of the vision - '
+          'autopilot attitude difference folded into the target', 's', (1e-3, 100.0)),
+    Param('max_correction_deg', _A.max_correction_deg, 'a larger vision - autopilot '
+          'difference is not folded in', 'deg', (0.0, 90.0)),
+    Param('max_pair_gap', _A.max_pair_gap, 'autopilot attitudes further than this from a '
+          'vision stamp are not paired with it', 's', (1e-3, 1.0)),
+    Param('target_topic', '/bridge_node/attitude_target', 'attitude target out '
+          '(geometry_msgs/QuaternionStamped, base_link in map)'),
+    Param('thrust_topic', '/bridge_node/thrust_target', 'thrust target out (std_msgs/Float32, '
+          '0..1; ArduPilot: climb rate, 0.5 = hold)'),
+)
+
+AUTOPILOT_YAML_HEADER = """autopilot_node parameters (quad_attitude; the stable-mode outer loop for
+an autopilot that holds attitude itself: GUIDED_NOGPS attitude + thrust targets through
+bridge_node), written from the table in quad_attitude/parameters.py (edit it there, then
+rewrite this file with QUAD_WRITE_PARAMS=1 python -m pytest src/quad_attitude/test). Use with:
+  scripts/ros2run quad_attitude autopilot_node --ros-args \\
+    --params-file src/quad_attitude/config/autopilot.yaml"""
+
+
+def autopilot_config(values):
+    """(ControllerParams, SupervisorConfig, AutopilotConfig, problems) of autopilot_node's
+    parameter values (controller_node's defaults for the rows it does not have)."""
+    params, sup, problems = controller_config({**defaults(CONTROLLER_NODE), **values})
+    ap = AutopilotConfig(correction_tau=values['correction_tau'],
+                         max_correction_deg=values['max_correction_deg'],
+                         max_pair_gap=values['max_pair_gap'])
+    return params, sup, ap, problems

@@ -9,7 +9,8 @@ import pytest
 from quad_attitude import controller as ctl
 from quad_attitude import dcm
 from quad_attitude.estimator import EstimatorConfig
-from quad_attitude.parameters import (controller_config, CONTROLLER_NODE,
+from quad_attitude.parameters import (autopilot_config, AUTOPILOT_NODE, AUTOPILOT_YAML_HEADER,
+                                      controller_config, CONTROLLER_NODE,
                                       CONTROLLER_YAML_HEADER, dcm_config, DCM_NODE,
                                       DCM_YAML_HEADER, orientation_covariance)
 from quad_attitude.supervisor import SupervisorConfig
@@ -19,7 +20,8 @@ PKG = pathlib.Path(__file__).resolve().parents[1]
 README = PKG / 'README.md'
 WRITE = os.environ.get('QUAD_WRITE_PARAMS') == '1'
 NODES = [('dcm_node', DCM_NODE, DCM_YAML_HEADER, 'dcm.yaml'),
-         ('controller_node', CONTROLLER_NODE, CONTROLLER_YAML_HEADER, 'controller.yaml')]
+         ('controller_node', CONTROLLER_NODE, CONTROLLER_YAML_HEADER, 'controller.yaml'),
+         ('autopilot_node', AUTOPILOT_NODE, AUTOPILOT_YAML_HEADER, 'autopilot.yaml')]
 
 
 def _markers(node):
@@ -44,7 +46,7 @@ def test_readme_table_is_the_table(node, table, header, file):
     assert problem is None, problem + ' (QUAD_WRITE_PARAMS=1 rewrites it)'
 
 
-@pytest.mark.parametrize('table', [DCM_NODE, CONTROLLER_NODE])
+@pytest.mark.parametrize('table', [DCM_NODE, CONTROLLER_NODE, AUTOPILOT_NODE])
 def test_table_is_consistent(table):
     names = [p.name for p in table]
     assert len(names) == len(set(names))
@@ -74,3 +76,15 @@ def test_bad_values_named():
     assert params.gains['roll'].kp == 9.8 and params.max_angle == math.radians(30.0)
     assert dcm_config(dict(defaults(DCM_NODE), mode='thesis')).params.mode == 'thesis'
     assert dcm.MODES == ('robust', 'thesis')
+
+
+def test_autopilot_rows_are_the_controllers():
+    """The reference and supervisor rows of autopilot_node are controller_node's own; its
+    defaults give the same reference and supervisor configuration."""
+    ctl_rows = {p.name: p for p in CONTROLLER_NODE}
+    shared = [p for p in AUTOPILOT_NODE if p.name in ctl_rows]
+    assert len(shared) >= 15 and all(p == ctl_rows[p.name] for p in shared)
+    params, sup, ap, problems = autopilot_config(defaults(AUTOPILOT_NODE))
+    c_params, c_sup, _ = controller_config(defaults(CONTROLLER_NODE))
+    assert sup == c_sup and params == c_params and not problems
+    assert ap.correction_tau > 0

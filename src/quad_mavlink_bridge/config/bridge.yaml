@@ -55,6 +55,7 @@
     attitude_target_enabled: false  # send ~/attitude_target + ~/thrust_target as SET_ATTITUDE_TARGET
     setpoint_timeout: 0.3  # setpoints older than this stop at once [s]
     setpoint_rate: 20.0  # setpoint send rate [Hz]
+    setpoint_fallback_mode: ''  # when the attitude targets stop (older than setpoint_timeout) while they were being sent: switch the autopilot to this mode (e.g. STABILIZE: the pilot on its own attitude), and back to `mode` when they come again; '' = keep the mode (ArduPilot GUIDED_NOGPS then holds the last target)
     mode: STABILIZE  # flight mode that ~/set_mode requests
     command_timeout: 1.5  # wait for COMMAND_ACK [s]
     servo_to_rotor: [3, 1, 4, 2]  # servo output number driving rotors 1 front, 2 right, 3 rear, 4 left (ArduCopter + frame: 3, 1, 4, 2)

@@ -57,6 +57,8 @@ class BridgeNode(Node):
         self._rc_override_active = False
         self._att_target = None  # (QuaternionStamped, rx monotonic)
         self._thrust = None  # (float, rx monotonic)
+        self._targets_active = False  # attitude targets were being sent
+        self._fell_back = False  # setpoint_fallback_mode was requested for stopped targets
 
         self.pub_imu = self.create_publisher(Imu, '/imu/data_raw', SENSOR_DATA)
         self.pub_mag = self.create_publisher(MagneticField, '/imu/mag', SENSOR_DATA)
@@ -340,8 +342,22 @@ class BridgeNode(Node):
                 self._rc_override_active = True
             else:
                 self._stop_setpoints('stale source' if connected else 'link lost')
-        if self.p['attitude_target_enabled'] and connected and \
-                self._fresh(self._att_target, now) and self._fresh(self._thrust, now):
+        if not self.p['attitude_target_enabled']:
+            return
+        fresh = connected and self._fresh(self._att_target, now) and \
+            self._fresh(self._thrust, now)
+        fallback = self.p['setpoint_fallback_mode'].upper()
+        if not fresh and self._targets_active:
+            self._targets_active = False
+            if fallback and connected:
+                self._fell_back = self._request_mode(fallback)
+                self.get_logger().warning(f'attitude targets stopped: autopilot to {fallback}')
+        if fresh:
+            if self._fell_back and self._request_mode(self.p['mode'].upper()):
+                self._fell_back = False
+                self.get_logger().info(f'attitude targets again: autopilot to '
+                                       f'{self.p["mode"].upper()}')
+            self._targets_active = True
             o = self._att_target[0].quaternion
             try:
                 q = cv.quat_enu_flu_to_ned_frd((o.x, o.y, o.z, o.w))
@@ -354,6 +370,16 @@ class BridgeNode(Node):
                            self.link.system_id or 0, self.p['target_component'],
                            ignore_rates, [float(v) for v in q], 0.0, 0.0, 0.0,
                            float(min(1.0, max(0.0, self._thrust[0]))))
+
+    def _request_mode(self, mode):
+        """DO_SET_MODE without waiting for the answer (timer thread); False if unknown."""
+        mapping = self.link.mode_mapping()
+        if mode not in mapping:
+            self._warn_once(('mode', mode), f'unknown mode {mode!r} for this vehicle')
+            return False
+        return bool(self.link.command_long(
+            mavlink.MAV_CMD_DO_SET_MODE, float(mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED),
+            float(mapping[mode])))
 
     def _send_origin(self):
         if self._origin_confirmed or not self.link.state().connected:

@@ -26,7 +26,7 @@ builders at the end take plain numbers and fill message objects.
 import math
 
 import numpy as np
-from quad_common import contract
+from quad_common import frames
 from quad_common import rotations as rot
 
 STANDARD_GRAVITY = 9.80665  # [m/s^2] per g (MAVLink milli-g is based on it)
@@ -35,22 +35,11 @@ MRAD_TO_RAD = 1e-3  # [rad/s per mrad/s]
 MGAUSS_TO_TESLA = 1e-7  # [T per mgauss]: 1 gauss = 1e-4 T
 HPA_TO_PA = 100.0  # [Pa per hPa]
 
-# Rotation matrices of the frame changes (both symmetric and their own inverse).
-R_ENU_NED = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
-R_FLU_FRD = np.diag([1.0, -1.0, -1.0])
-
-_S = math.sqrt(0.5)
-# Same rotations as quaternions, w-first.
-Q_ENU_NED_WXYZ = np.array([0.0, _S, _S, 0.0])
-Q_FRD_FLU_WXYZ = np.array([0.0, 1.0, 0.0, 0.0])
-
-# ArduCopter '+' frame (AP_MotorsMatrix, FRAME_TYPE plus): motor 1 right (90 deg), motor 2 left
-# (-90 deg), motor 3 front (0 deg), motor 4 back (180 deg); servo output n drives motor n.
-# Contract rotor order (quad_common.contract ROTOR_*) is 1 front, 2 right, 3 rear, 4 left, so
-# rotor i is ArduCopter motor ARDUCOPTER_PLUS_MOTOR_FOR_ROTOR[i - 1] = 3, 1, 4, 2.
-_ARDUCOPTER_PLUS_MOTOR = {contract.ROTOR_FRONT: 3, contract.ROTOR_RIGHT: 1,
-                          contract.ROTOR_REAR: 4, contract.ROTOR_LEFT: 2}
-ARDUCOPTER_PLUS_MOTOR_FOR_ROTOR = tuple(_ARDUCOPTER_PLUS_MOTOR[i] for i in range(4))
+# The frame changes and ArduCopter's '+' motor map: quad_common.frames, their one home.
+R_ENU_NED, R_FLU_FRD = frames.R_ENU_NED, frames.R_FLU_FRD
+ARDUCOPTER_PLUS_MOTOR_FOR_ROTOR = frames.ARDUCOPTER_PLUS_MOTOR_FOR_ROTOR
+ned_to_enu = enu_to_ned = frames.ned_to_enu
+frd_to_flu = flu_to_frd = frames.frd_to_flu
 
 UINT16_MAX = 65535
 
@@ -63,37 +52,15 @@ MAV_SEVERITY_WARNING = 4
 MAV_SEVERITY_INFO = 6
 
 
-# -- vectors -------------------------------------------------------------------------------
-def ned_to_enu(v):
-    """World vector NED -> ENU (also ENU -> NED: the map is its own inverse)."""
-    x, y, z = v
-    return np.array([y, x, -z], dtype=float)
-
-
-enu_to_ned = ned_to_enu
-
-
-def frd_to_flu(v):
-    """Body vector FRD -> FLU (also FLU -> FRD)."""
-    x, y, z = v
-    return np.array([x, -y, -z], dtype=float)
-
-
-flu_to_frd = frd_to_flu
-
-
 # -- attitude (w-first inside, quad_common.rotations; x, y, z, w only towards messages) -----
 def quat_ned_frd_to_enu_flu(q_ned_frd_wxyz):
     """Attitude of FRD body in NED (w-first) -> attitude of FLU base_link in ENU (x, y, z, w)."""
-    q = rot.mul(rot.mul(Q_ENU_NED_WXYZ, q_ned_frd_wxyz), Q_FRD_FLU_WXYZ)
-    return rot.to_xyzw(rot.canonical(q))
+    return rot.to_xyzw(frames.q_ned_frd_to_enu_flu(q_ned_frd_wxyz))
 
 
 def quat_enu_flu_to_ned_frd(q_enu_flu_xyzw):
     """Attitude of FLU base_link in ENU (x, y, z, w) -> attitude of FRD body in NED (w-first)."""
-    # Both frame-change quaternions are their own inverse up to sign.
-    q = rot.mul(rot.mul(Q_ENU_NED_WXYZ, rot.from_xyzw(q_enu_flu_xyzw)), Q_FRD_FLU_WXYZ)
-    return rot.canonical(q)
+    return frames.q_enu_flu_to_ned_frd(rot.from_xyzw(q_enu_flu_xyzw))
 
 
 def attitude_euler_to_enu_flu(roll, pitch, yaw):
@@ -146,7 +113,7 @@ def hpa_to_pa(p_hpa):
 
 def servo_to_rotors(servo_us, motor_for_rotor=ARDUCOPTER_PLUS_MOTOR_FOR_ROTOR):
     """SERVO_OUTPUT_RAW servo1..servoN [us] -> contract rotor order (1 front .. 4 left) [us]."""
-    return [int(servo_us[m - 1]) for m in motor_for_rotor]
+    return [int(v) for v in frames.servo_to_rotors(servo_us, motor_for_rotor)]
 
 
 def rc_channels_list(raw, count):

@@ -66,6 +66,10 @@ BRIDGE_NODE = (
           'send ~/attitude_target + ~/thrust_target as SET_ATTITUDE_TARGET'),
     Param('setpoint_timeout', 0.3, 'setpoints older than this stop at once', 's', (0.02, 5.0)),
     Param('setpoint_rate', 20.0, 'setpoint send rate', 'Hz', (1.0, 200.0)),
+    Param('setpoint_fallback_mode', '', 'when the attitude targets stop (older than '
+          'setpoint_timeout) while they were being sent: switch the autopilot to this mode '
+          '(e.g. STABILIZE: the pilot on its own attitude), and back to `mode` when they come '
+          "again; '' = keep the mode (ArduPilot GUIDED_NOGPS then holds the last target)"),
     # -- arming / mode: only through ~/arm and ~/set_mode
     Param('mode', 'STABILIZE', 'flight mode that ~/set_mode requests'),
     Param('command_timeout', 1.5, 'wait for COMMAND_ACK', 's', (0.1, 10.0)),

@@ -12,23 +12,6 @@ from quad_mavlink_bridge import conversions as cv
 S = math.sqrt(0.5)
 
 
-def test_vectors_hand_checked():
-    # North 1, east 2, down 3  ->  east 2, north 1, up -3.
-    np.testing.assert_allclose(cv.ned_to_enu([1, 2, 3]), [2, 1, -3])
-    np.testing.assert_allclose(cv.enu_to_ned([2, 1, -3]), [1, 2, 3])
-    # Forward 1, right 2, down 3  ->  forward 1, left -2, up -3.
-    np.testing.assert_allclose(cv.frd_to_flu([1, 2, 3]), [1, -2, -3])
-    np.testing.assert_allclose(cv.flu_to_frd([1, -2, -3]), [1, 2, 3])
-
-
-def test_frame_change_matrices_are_rotations():
-    for r in (cv.R_ENU_NED, cv.R_FLU_FRD):
-        assert np.linalg.det(r) == pytest.approx(1.0)
-        np.testing.assert_allclose(r @ r.T, np.eye(3), atol=1e-15)
-    np.testing.assert_allclose(rot.to_rotation(cv.Q_ENU_NED_WXYZ), cv.R_ENU_NED, atol=1e-12)
-    np.testing.assert_allclose(rot.to_rotation(cv.Q_FRD_FLU_WXYZ), cv.R_FLU_FRD, atol=1e-12)
-
-
 def test_level_north_is_yaw_90_in_enu():
     # Nose north, level: FRD aligned with NED. In ENU, base_link x points north = +y_ENU,
     # i.e. a yaw of +90 deg about z up: q = (0, 0, sin 45, cos 45) in x, y, z, w.

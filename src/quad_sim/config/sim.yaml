@@ -4,7 +4,10 @@
 # Use: scripts/ros2run quad_sim sim_node --ros-args --params-file src/quad_sim/config/sim.yaml
 /sim_node:
   ros__parameters:
-    time_mode: realtime  # realtime or lockstep
+    time_mode: realtime  # realtime, lockstep, or ardupilot: ArduPilot SITL (--model JSON) drives the clock and the motors over SIM_JSON, and the IMU, RC, mag and baro topics come from the autopilot through bridge_node
+    ardupilot_port: 9002  # ardupilot: UDP port the servo packets come to
+    ardupilot_rc_port: 5501  # ardupilot: RC-input UDP port of SITL (5501 + 10 per -I instance), fed with the RC of the scenario
+    ardupilot_timeout: 5.0  # ardupilot: warn when no servo packet came for this long [s]
     real_time_factor: 1.0  # realtime pacing: sim seconds per wall second
     lockstep_timeout: 1.0  # wall time to wait for an answer in lockstep, then warn and go on [s]
     lockstep_resend: 0.25  # lockstep: re-publish an unanswered IMU sample after this (same stamp; 0 = never) [s]

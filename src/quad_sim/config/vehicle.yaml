@@ -11,6 +11,8 @@ vehicle:
   l: 0.211               # arm length, CG to rotor axis [m]
   g: 9.81                # gravity [m/s^2]
   gyroscopic: true       # include the rotor gyroscopic term J (omega x e_z) Omega_r
+  spin: 1                # +1 front/rear rotors counter-clockwise seen from above (thesis),
+  #                        -1 the reverse (ArduCopter '+' frame) [-]
 motor:
   pwm_slope: 9.829       # Table 3.1 fit Omega = slope * PWM + offset [rpm / us]
   pwm_offset: -9463.0    # [rpm]

@@ -7,7 +7,9 @@ Torques (THESIS.md §2, U2..U4, from r_i x F_i):
     tau_y = l b (Omega3^2 - Omega1^2)      pitch (rear rotor at -x pushes the nose down, +y)
     tau_z = d (-Omega1^2 + Omega2^2 - Omega3^2 + Omega4^2)
 The yaw signs mean rotors 1/3 spin counter-clockwise seen from above (+z spin vector, their
-drag reaction turns the body clockwise) and 2/4 clockwise. The rotors' angular momentum is then
+drag reaction turns the body clockwise) and 2/4 clockwise: `VehicleParams.spin` = +1, the
+thesis. spin = -1 reverses every rotor (tau_z and Omega_r change sign): ArduCopter's '+' frame,
+whose front and rear motors spin clockwise. The rotors' angular momentum is then
 h = -J Omega_r e_z with Omega_r = -Omega1 + Omega2 - Omega3 + Omega4, and Euler's equation
     I dw/dt = tau - w x (I w) - w x h = tau - w x (I w) + J Omega_r (w x e_z)
 which is the digest's full form "sum J (w x e_z) Omega_i (-1)^i". (The thesis's small-angle
@@ -83,10 +85,11 @@ class Quadrotor:
 
     def _make_deriv(self):
         veh = self.veh
-        b, d, lb = veh.b, veh.d, veh.l * veh.b
+        spin = 1.0 if veh.spin >= 0 else -1.0
+        b, d, lb = veh.b, spin * veh.d, veh.l * veh.b
         ixx, iyy, izz = veh.Ixx, veh.Iyy, veh.Izz
         m_inv, g = 1.0 / veh.mass, veh.g
-        jr = veh.J * RPM_TO_RAD_S if veh.gyroscopic else 0.0
+        jr = spin * veh.J * RPM_TO_RAD_S if veh.gyroscopic else 0.0
         c_x, c_y, c_z = (iyy - izz) / ixx, (izz - ixx) / iyy, (ixx - iyy) / izz
         translate = self.rig == 'free'
         mask = (1.0, 1.0, 1.0)
@@ -250,8 +253,9 @@ class Quadrotor:
         """Rotor torques (U2 l, U3 l, U4) [N m] without the gyroscopic term."""
         o1, o2, o3, o4 = (o * o for o in self.rpm)
         veh = self.veh
+        spin = 1.0 if veh.spin >= 0 else -1.0
         return np.array([veh.l * veh.b * (o4 - o2), veh.l * veh.b * (o3 - o1),
-                         veh.d * (-o1 + o2 - o3 + o4)])
+                         spin * veh.d * (-o1 + o2 - o3 + o4)])
 
     def specific_force(self, kinematic=False):
         """What an accelerometer at the CG reads, in body axes [m/s^2] (+g up at rest).

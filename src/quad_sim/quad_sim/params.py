@@ -25,6 +25,9 @@ class VehicleParams:
     l: float = 0.211             # arm length [m]
     g: float = 9.81              # gravity [m/s^2]
     gyroscopic: bool = True      # rotor gyroscopic term on/off [-]
+    spin: int = 1                # +1: rotors 1/3 (front, rear) spin counter-clockwise seen
+    #                              from above, 2/4 clockwise (the thesis); -1: the reverse
+    #                              (ArduCopter's '+' frame) [-]
 
 
 @dataclass(frozen=True)
@@ -63,6 +66,8 @@ def load_vehicle(path=None):
         raise ValueError('mass, inertias and b must be positive')
     if mot.tau < 0:
         raise ValueError('motor tau must be >= 0')
+    if veh.spin not in (1, -1):
+        raise ValueError(f'vehicle spin must be 1 or -1, got {veh.spin}')
     return veh, mot
 
 

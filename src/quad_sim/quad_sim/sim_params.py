@@ -1,19 +1,40 @@
-"""sim_node's parameters: the one table (pure Python) the node declares from.
+"""sim_node's parameters: the one table (pure Python) the node declares from, and `build`,
+which turns their values into the cores' configuration (vehicle, SimConfig, ImuNoise,
+CameraParams, scenario, runner.RunConfig).
 
 `config/sim.yaml` and the parameter table of the package README are generated from SIM_PARAMS
 (`python -m quad_sim.sim_params --yaml` / `--markdown`); a unit test compares them, so the
 defaults cannot drift apart.
 """
+from dataclasses import replace
+import os
 import sys
+from typing import NamedTuple
 
+from quad_common import frames
 from quad_common.params import markdown, Param, yaml_text
+from quad_sim.camera import CameraParams
+from quad_sim.params import load_vehicle, MotorParams, VehicleParams
+from quad_sim.pilot import load_scenario, Scenario
+from quad_sim.runner import RunConfig
+from quad_sim.sensors import ImuNoise
+from quad_sim.simulator import SimConfig, Simulator
+import yaml
 
 NODE = 'sim_node'
 _I31 = 2 ** 31 - 1
 
 SIM_PARAMS = (
     # time
-    Param('time_mode', 'realtime', 'realtime or lockstep'),
+    Param('time_mode', 'realtime', 'realtime, lockstep, or ardupilot: ArduPilot SITL '
+          '(--model JSON) drives the clock and the motors over SIM_JSON, and the IMU, RC, mag '
+          'and baro topics come from the autopilot through bridge_node'),
+    Param('ardupilot_port', 9002, 'ardupilot: UDP port the servo packets come to', '',
+          (1, 65535)),
+    Param('ardupilot_rc_port', 5501, 'ardupilot: RC-input UDP port of SITL (5501 + 10 per -I '
+          'instance), fed with the RC of the scenario', '', (1, 65535)),
+    Param('ardupilot_timeout', 5.0, 'ardupilot: warn when no servo packet came for this long',
+          's', (0.1, 600.0)),
     Param('real_time_factor', 1.0, 'realtime pacing: sim seconds per wall second', '',
           (0.01, 1000.0)),
     Param('lockstep_timeout', 1.0, 'wall time to wait for an answer in lockstep, then warn and '
@@ -102,7 +123,8 @@ SIM_PARAMS = (
 )
 
 # string parameters with a fixed set of values; list parameters with a fixed length
-CHOICES = {'time_mode': ('realtime', 'lockstep'), 'rig': ('free', 'gimbal', 'single_axis'),
+CHOICES = {'time_mode': ('realtime', 'lockstep', 'ardupilot'),
+           'rig': ('free', 'gimbal', 'single_axis'),
            'single_axis': ('roll', 'pitch'), 'on_duration': ('exit', 'hold')}
 LENGTHS = {'initial_position': 3, 'initial_rpy_deg': 3, 'camera_distortion': 5,
            'camera_mount_rpy_deg': 3, 'camera_mount_xyz': 3, 'room_bounds': 6}
@@ -122,6 +144,107 @@ def check(values):
         if len(values[name]) != n:
             raise ValueError(f'parameter {name} needs {n} numbers')
     return values
+
+
+class SimSetup(NamedTuple):
+    """What sim_node builds from its parameters."""
+
+    vehicle: VehicleParams
+    motor: MotorParams
+    config: SimConfig
+    imu_noise: ImuNoise
+    camera: CameraParams
+    scenario: Scenario
+    scenario_file: str      # as resolved ('' = none)
+    time_mode: str
+    run: RunConfig
+    ardupilot: tuple = None     # time_mode ardupilot: (port, rc_port, timeout [s])
+
+    def command_source(self):
+        """The runner's command source: ArduPilot's servo packets, or None (the default,
+        /motors/command)."""
+        if self.ardupilot is None:
+            return None
+        from quad_sim.ardupilot_json import ArduPilotCommands, JsonLink
+        port, rc_port, timeout = self.ardupilot
+        return ArduPilotCommands(JsonLink(port=port, rc_port=rc_port), self.imu_noise,
+                                 self.config.seed, timeout)
+
+    def simulator(self):
+        return Simulator(self.vehicle, self.motor, self.config, self.imu_noise, self.camera,
+                         self.scenario)
+
+    def summary(self, sim):
+        """The start-up log line."""
+        return (f'{NODE}: rig={self.config.rig} mode={self.time_mode} physics={sim.rate} Hz '
+                f'imu={sim.imu.rate:.0f} Hz camera={"on" if sim.camera else "off"} '
+                f'motor_tau={self.motor.tau} s seed={self.config.seed} '
+                f'duration={self.run.duration} s scenario={self.scenario_file or "-"}')
+
+
+def build(values, config_dir):
+    """SimSetup of the declared parameter values {name: value} (lists may be arrays).
+
+    Relative file names that do not exist as given are looked up in config_dir (the package's
+    config/). ValueError for a broken rule (check) or an unreadable vehicle or scenario file."""
+    v = check({k: list(x) if isinstance(x, (list, tuple)) or hasattr(x, 'tolist') else x
+               for k, x in values.items()})
+
+    def resolve(path):
+        if not path or os.path.isabs(path) or os.path.exists(path):
+            return path
+        return os.path.join(config_dir, path)
+
+    veh_file = resolve(v['vehicle_file']) or os.path.join(config_dir, 'vehicle.yaml')
+    scen_file = resolve(v['scenario_file'])
+    try:
+        veh, mot = load_vehicle(veh_file if os.path.exists(veh_file) else None)
+        scenario = load_scenario(scen_file, v['rig_limit_deg'])
+    except (KeyError, OSError, yaml.YAMLError) as e:
+        raise ValueError(f'{type(e).__name__}: {e}') from None
+    if v['motor_tau'] >= 0.0:
+        mot = replace(mot, tau=v['motor_tau'])
+    veh = replace(veh, gyroscopic=v['gyroscopic_term'])
+    ardupilot = v['time_mode'] == 'ardupilot'
+    if ardupilot:   # the vehicle ArduPilot flies is built as its '+' frame: rotors reversed
+        veh = replace(veh, spin=frames.ARDUCOPTER_PLUS_SPIN)
+    cfg = SimConfig(
+        physics_rate_hz=v['physics_rate_hz'], imu_rate_hz=v['imu_rate_hz'],
+        mag_rate_hz=v['mag_rate_hz'], baro_rate_hz=v['baro_rate_hz'], rc_rate_hz=v['rc_rate_hz'],
+        gt_rate_hz=v['ground_truth_rate_hz'], camera_enabled=v['camera_enabled'], rig=v['rig'],
+        rig_limit_deg=v['rig_limit_deg'], single_axis=v['single_axis'],
+        restitution=v['restitution'], initial_position=tuple(v['initial_position']),
+        initial_rpy_deg=tuple(v['initial_rpy_deg']), ground_z=v['ground_z'], seed=v['seed'],
+        room_seed=v['room_seed'], room_bounds=tuple(v['room_bounds']),
+        mag_field_t=v['mag_field_t'], mag_inclination_deg=v['mag_inclination_deg'],
+        mag_declination_deg=v['mag_declination_deg'], mag_noise_t=v['mag_noise_t'],
+        baro_ground_alt_m=v['baro_ground_alt_m'], baro_noise_pa=v['baro_noise_pa'])
+    noise = ImuNoise(v['gyro_noise_density'], v['gyro_bias_init'], v['gyro_bias_walk'],
+                     v['accel_noise_density'], v['accel_bias_init'], v['accel_bias_walk'])
+    w, h = v['camera_width'], v['camera_height']
+    cam = CameraParams(
+        width=w, height=h, fx=v['camera_fx'], fy=v['camera_fy'],
+        cx=v['camera_cx'] if v['camera_cx'] >= 0 else (w - 1) / 2.0,
+        cy=v['camera_cy'] if v['camera_cy'] >= 0 else (h - 1) / 2.0,
+        dist=tuple(v['camera_distortion']), rate_hz=v['camera_rate_hz'],
+        exposure_s=v['camera_exposure_s'], noise_std=v['camera_noise_std'],
+        blur_max_samples=v['camera_blur_max_samples'],
+        blur_px_per_sample=v['camera_blur_px_per_sample'],
+        mount_rpy_deg=tuple(v['camera_mount_rpy_deg']), mount_xyz=tuple(v['camera_mount_xyz']))
+    lockstep = v['time_mode'] in ('lockstep', 'ardupilot')   # ardupilot: it paces the loop
+    run = RunConfig(
+        start_ns=int(round(v['start_time'] * 1e9)),
+        duration=v['duration'] if v['duration'] > 0 else scenario.duration,
+        on_duration=v['on_duration'], exit_linger=v['exit_linger_s'], lockstep=lockstep,
+        wait_command=lockstep and not ardupilot and v['lockstep_wait_command'],
+        wait_vision=lockstep and not ardupilot and v['lockstep_vision'] and v['camera_enabled'],
+        vision_delay=v['vision_delay'], timeout=v['lockstep_timeout'],
+        resend=v['lockstep_resend'], start_wait=v['lockstep_start_wait'],
+        start_subscribers=v['start_subscribers'], real_time_factor=v['real_time_factor'],
+        command_max_age=v['command_max_age'], command_timeout=v['command_timeout'])
+    return SimSetup(veh, mot, cfg, noise, cam, scenario, scen_file, v['time_mode'], run,
+                    (v['ardupilot_port'], v['ardupilot_rc_port'], v['ardupilot_timeout'])
+                    if ardupilot else None)
 
 
 def main(argv=None):

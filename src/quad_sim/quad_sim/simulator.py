@@ -136,10 +136,13 @@ class Simulator:
             self._poses.append((s[0:3], s[6:10]))
 
     # -- outputs ------------------------------------------------------------------------------
+    def specific_force(self):
+        """What an accelerometer at the CG reads now, base_link [m/s^2] (noise-free)."""
+        return self.quad.specific_force(kinematic=self._hand_active())
+
     def imu_sample(self):
         """(gyro [rad/s], accel [m/s^2]) in base_link at the current tick."""
-        f = self.quad.specific_force(kinematic=self._hand_active())
-        return self.imu.sample(self.quad.s[10:13], f)
+        return self.imu.sample(self.quad.s[10:13], self.specific_force())
 
     def mag_sample(self):
         return self.mag.sample(self.quad.s[6:10])

@@ -26,6 +26,9 @@ def main(argv=None):
                    help='seconds at the start left out of the error statistics')
     p.add_argument('--settle', type=float, default=2.0,
                    help='seconds after each reference change left out of control statistics')
+    p.add_argument('--control-from', type=float, default=0.0,
+                   help='seconds after the start from which the control statistics count '
+                        '(e.g. the take-off of a flight that starts on the ground)')
     p.add_argument('--no-plots', action='store_true')
     p.add_argument('--merge', action='store_true', help='add to an existing report.json')
     args = p.parse_args(argv)
@@ -39,7 +42,8 @@ def main(argv=None):
         for i, bag in enumerate(args.bags):
             name = args.name[i] if args.name else None
             log = read_flight(bag, name=name)
-            rep = evaluate(log, skip_s=args.skip, settle_s=args.settle)
+            rep = evaluate(log, skip_s=args.skip, settle_s=args.settle,
+                           control_from_s=args.control_from)
             write_tum(log, out / 'tum')
             if not args.no_plots:
                 rep['plots'] = [str(f) for f in plot(log, rep, out / 'plots')]

@@ -32,8 +32,8 @@ def _clean(x):
     return x
 
 
-def evaluate(log, skip_s=1.0, settle_s=2.0):
-    """Report dict of one FlightLog."""
+def evaluate(log, skip_s=1.0, settle_s=2.0, control_from_s=0.0):
+    """Report dict of one FlightLog (control statistics from control_from_s after the start)."""
     rep = {'experiment': log.name, 'estimators': {}}
     t0 = log.truth.t[0] if log.truth is not None and len(log.truth) else None
     if t0 is None:
@@ -83,23 +83,25 @@ def evaluate(log, skip_s=1.0, settle_s=2.0):
             'frames_dropped': int(st['frames_dropped'].max()) if n else 0,
         }
     if log.controller and log.truth is not None:
-        rep['control'] = control_report(log, settle_s)
+        rep['control'] = control_report(log, settle_s, control_from_s)
     return _clean(rep)
 
 
-def control_report(log, settle_s):
-    """Attitude tracking of the controller: truth vs the RC reference it was given."""
+def control_report(log, settle_s, from_s=0.0):
+    """Attitude tracking of the controller: truth vs the RC reference it was given, from
+    from_s after the start."""
     c = log.controller
     truth_e = log.truth.euler_deg()
+    t_from = log.truth.t[0] + from_s
     # Zero-order hold of the reference at the truth stamps.
     idx = np.searchsorted(c['t'], log.truth.t, side='right') - 1
-    valid = idx >= 0
+    valid = (idx >= 0) & (log.truth.t >= t_from)
     t = log.truth.t[valid]
     ref = c['reference_deg'][idx[valid]]
     err = metrics.wrap_deg(truth_e[valid] - ref)
-    changes = metrics.change_times(c['t'], c['reference_deg'])
-    mask = metrics.settled_mask(t, changes, settle_s, t_start=log.truth.t[0])
-    out = {'settle_s': settle_s, 'settled': metrics.axis_stats(err[mask]),
+    changes = [x for x in metrics.change_times(c['t'], c['reference_deg']) if x >= t_from]
+    mask = metrics.settled_mask(t, changes, settle_s, t_start=t_from)
+    out = {'from_s': from_s, 'settle_s': settle_s, 'settled': metrics.axis_stats(err[mask]),
            'all': metrics.axis_stats(err), 'reference_changes': len(changes)}
     steps = []
     ref_all = c['reference_deg']
@@ -123,9 +125,11 @@ def control_report(log, settle_s):
                   'from_deg': float(before[axis]), 'to_deg': float(after[axis])})
         steps.append(r)
     out['steps'] = steps
-    src = c['source_active']
+    after = c['t'] >= t_from
+    src = c['source_active'][after]
     out['vision_source_fraction'] = float(np.mean(src == 1)) if len(src) else 0.0
-    out['vision_stale_fraction'] = float(np.mean(c['vision_stale'])) if len(src) else 0.0
+    out['vision_stale_fraction'] = (float(np.mean(c['vision_stale'][after])) if len(src)
+                                    else 0.0)
     return out
 
 
