@@ -11,7 +11,10 @@ commands; arms/disarms and changes mode on command; accepts SET_GPS_GLOBAL_ORIGI
 reports it in GLOBAL_POSITION_INT; takes RC_CHANNELS_OVERRIDE only from its GCS system id
 (`gcs_sysid`, ArduPilot's SYSID_MYGCS, 255) and shows the overridden channels in RC_CHANNELS
 until released or `override_timeout` (RC_OVERRIDE_TIME, 3 s) old, ignoring (and counting)
-overrides from any other system id; with `boot_text`, writes that text on the link before
+overrides from any other system id; armed in GUIDED_NOGPS (custom mode 20), flies a
+SET_ATTITUDE_TARGET at once (ATTITUDE reports the target) and keeps the last target when they
+stop, as ArduCopter does (it does not level by itself), ignoring targets in any other mode;
+with `boot_text`, writes that text on the link before
 any MAVLink, as ArduPilot writes its boot banner to SERIAL0; records every message it
 receives (with receive time).
 
@@ -34,7 +37,7 @@ import time
 os.environ.setdefault('MAVLINK20', '1')
 
 from pymavlink import mavutil  # noqa: E402
-from quad_common import contract  # noqa: E402
+from quad_common import contract, rotations  # noqa: E402
 
 mavutil.set_dialect('ardupilotmega')
 mav = mavutil.mavlink
@@ -43,6 +46,7 @@ SEQ_MOD = 30000  # sequence counter wraps here (RAW_IMU.xmag is int16)
 ROLL_SEQ_STEP = 1e-4  # [rad] per count when the sequence is encoded in ATTITUDE.roll
 MAX_BACKLOG = 0.25  # [s] stream ticks later than this are dropped, not sent in a burst
 GCS_SYSID = 255  # ArduPilot SYSID_MYGCS (MAV_GCS_SYSID) default
+GUIDED_NOGPS = 20  # ArduCopter custom mode
 # What ArduCopter SITL V4.7.0-dev writes on SERIAL0 at boot (its console), before and
 # between its first MAVLink frames: 24 BAD_DATA for pymavlink reading a TCP link.
 ARDUPILOT_BOOT_TEXT = (b'\n\nInit ArduCopter V4.7.0-dev (90700977)\n\nFree RAM: 524288\n'
@@ -72,6 +76,11 @@ class FakeState:
     # [us] sticks near centre, throttle low, attitude source vision, no shutdown, 7-8 centred
     rc_us: tuple = _rc_us(1500, 1510, 1100, 1490, 1900, 1000, 1500, 1500)
     servo_us: tuple = (1100, 1200, 1300, 1400)  # [us] servo1..4 = ArduCopter motors 1..4
+
+
+def _euler_of(q):
+    """ZYX roll, pitch, yaw [rad] of a w-first quaternion (SET_ATTITUDE_TARGET.q)."""
+    return tuple(float(a) for a in rotations.to_euler_rpy(rotations.normalize(q)))
 
 
 class FdLink(mavutil.mavfile):
@@ -115,6 +124,8 @@ class FakeAutopilot:
         self._boot_text_sent = False
         self.rc_override = {}  # channel index (0-based) -> (us, wall time set)
         self.overrides_ignored = 0  # [count] RC_CHANNELS_OVERRIDE from other system ids
+        self.targets_ignored = 0  # [count] SET_ATTITUDE_TARGET outside armed GUIDED_NOGPS
+        self.thrust = None  # the last SET_ATTITUDE_TARGET thrust flown
         self.baud = baud
         self.signing_key = signing_key
         self.encode_sequence = encode_sequence
@@ -253,6 +264,8 @@ class FakeAutopilot:
                 self.custom_mode = m.custom_mode
             elif mtype == 'RC_CHANNELS_OVERRIDE':
                 self._rc_override(m, t)
+            elif mtype == 'SET_ATTITUDE_TARGET':
+                self._attitude_target(m)
 
     def _rc_override(self, m, t):
         if m.get_srcSystem() != self.gcs_sysid:
@@ -270,6 +283,15 @@ class FakeAutopilot:
                     self.rc_override.pop(i, None)
                 elif not ignore:
                     self.rc_override[i] = (v, t)
+
+    def _attitude_target(self, m):
+        if not (self.armed and self.custom_mode == GUIDED_NOGPS):
+            self.targets_ignored += 1
+            return
+        roll, pitch, yaw = _euler_of(m.q)
+        with self._lock:
+            self.state = dataclasses.replace(self.state, roll=roll, pitch=pitch, yaw=yaw)
+            self.thrust = m.thrust
 
     def rc_channels(self, now=None):
         """RC_CHANNELS chan1..18 [us] as reported: the radio's, overridden where overrides

@@ -1,5 +1,8 @@
 """MavLink message accounting without sockets: frames are built and parsed with pymavlink."""
+import math
+
 import pytest
+from quad_common import rotations as rot
 
 from quad_mavlink_bridge import fake_autopilot
 from quad_mavlink_bridge.fake_autopilot import FakeAutopilot
@@ -210,3 +213,27 @@ def test_fake_autopilot_takes_overrides_only_from_its_gcs():
     other = FakeAutopilot('udpin:127.0.0.1:0', gcs_sysid=1)
     other._rc_override(override(1, 1200, 1300, 1400, 1600, 0, 0, 0, 0), t)
     assert other.rc_channels(t)[:4] == [1200, 1300, 1400, 1600]
+
+
+def test_fake_autopilot_flies_attitude_targets_only_armed_in_guided_nogps():
+    """As ArduCopter (checked against SITL: 10 deg roll target -> 10.09 deg, the last target
+    kept when targets stop): armed GUIDED_NOGPS flies it, any other mode ignores it."""
+    fake = FakeAutopilot('udpin:127.0.0.1:0')  # (not started: messages handed in directly)
+    q = rot.from_euler_rpy(math.radians(10.0), 0.0, math.radians(45.0))
+
+    def target():
+        m = mavlink.MAVLink_set_attitude_target_message(0, 1, 1, 0b111, list(q), 0, 0, 0, 0.6)
+        return mavlink.MAVLink(None).parse_buffer(m.pack(mavlink.MAVLink(None, 1, 191)))[0]
+
+    before = fake.state
+    fake._attitude_target(target())                 # disarmed, STABILIZE
+    fake.armed = True
+    fake._attitude_target(target())                 # armed, STABILIZE
+    assert fake.targets_ignored == 2 and fake.state == before
+    fake.custom_mode = 20
+    fake._attitude_target(target())
+    assert math.degrees(fake.state.roll) == pytest.approx(10.0)
+    assert math.degrees(fake.state.yaw) == pytest.approx(45.0)
+    assert fake.thrust == pytest.approx(0.6)
+    fake.custom_mode = 0                              # back to STABILIZE: the target stays
+    assert math.degrees(fake.state.roll) == pytest.approx(10.0)
