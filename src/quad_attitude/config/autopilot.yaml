@@ -28,5 +28,6 @@
     correction_tau: 0.5  # low-pass time constant of the vision - autopilot attitude difference folded into the target [s]
     max_correction_deg: 10.0  # a larger vision - autopilot difference is not folded in [deg]
     max_pair_gap: 0.05  # autopilot attitudes further than this from a vision stamp are not paired with it [s]
+    on_vision_loss: stabilize  # vision requested (ch 5) but stale or disagreeing: stabilize = no targets (the setpoint_fallback_mode of bridge_node, STABILIZE: the autopilot on its own attitude and the sticks of the pilot), imu = targets on the own attitude of the autopilot
     target_topic: '/bridge_node/attitude_target'  # attitude target out (geometry_msgs/QuaternionStamped, base_link in map)
     thrust_topic: '/bridge_node/thrust_target'  # thrust target out (std_msgs/Float32, 0..1; ArduPilot: climb rate, 0.5 = hold)

@@ -13,7 +13,10 @@ target (SET_ATTITUDE_TARGET). This node is controller_node's replacement for tha
 * Target (quad_attitude.autopilot): on the vision source the reference with the low-passed
   vision - autopilot difference folded in, so that the vehicle holds the *vision* attitude;
   on the IMU source (requested by ch 5, or because vision is stale or disagrees) the reference
-  itself: the autopilot flies on its own attitude, as in STABILIZE. Thrust from the throttle
+  itself: the autopilot flies on its own attitude, as in STABILIZE. When vision is requested
+  but stale or disagreeing, ``on_vision_loss`` 'stabilize' (default) sends no targets, so
+  bridge_node's setpoint_fallback_mode puts the autopilot in STABILIZE until vision is good
+  again; 'imu' keeps sending the uncorrected reference. Thrust from the throttle
   stick (ArduPilot's climb-rate convention, 0.5 = hold); 0 while the supervisor has the motors
   stopped (throttle low, RC lost for failsafe_disarm_s). Nothing is sent before the first
   autopilot attitude, nor while RC channel 6 (the thesis's vision-computer shutdown) is high:
@@ -59,6 +62,8 @@ class AutopilotNode(Node):
         self.att_ap = self.att_vision = self.rc = None      # Stamped
         self.yaw_ref = None
         self.shutdown = False        # RC channel 6 high: no targets
+        self.stop_on_loss = values['on_vision_loss'] != 'imu'
+        self.held_off = False        # no targets because of a vision loss
         self.status_key = None
         self.pub_target = self.create_publisher(QuaternionStamped, values['target_topic'], 10)
         self.pub_thrust = self.create_publisher(Float32, values['thrust_topic'], 10)
@@ -120,6 +125,14 @@ class AutopilotNode(Node):
         else:
             ref = (0.0, 0.0, self.yaw_ref)
         self.yaw_ref = ref[2]
+        lost = self.stop_on_loss and d.source_requested == VISION and d.source_active != VISION
+        if lost != self.held_off:
+            self.held_off = lost
+            if lost:
+                self.get_logger().warning('vision lost or disagreeing: no attitude targets (the '
+                                          'autopilot falls back) until it is good again')
+            else:
+                self.get_logger().info('vision good again: attitude targets again')
         vision = d.source_active == VISION and self.correction.delta is not None
         q = ap.attitude_target(ref, self.correction.delta if vision else None)
         thrust = ap.thrust_target(d.throttle_us) if d.armed else 0.0
@@ -129,19 +142,19 @@ class AutopilotNode(Node):
         x, y, z, w = rot.to_xyzw(q)
         target.quaternion.x, target.quaternion.y = float(x), float(y)
         target.quaternion.z, target.quaternion.w = float(z), float(w)
-        if not shutdown:
+        if not (shutdown or lost):
             self.pub_target.publish(target)
             self.pub_thrust.publish(Float32(data=float(thrust)))
         used = d.attitude if d.attitude is not None else self.att_ap.value
         error = tuple(ctl.wrap_pi(r - a) for r, a in zip(ref, used))
         key = (d.source_requested, d.source_active, d.vision_stale, d.rc_failsafe, d.armed,
-               shutdown)
+               shutdown, lost)
         if (key != self.status_key or self.last_status_t is None
                 or t - self.last_status_t >= self.status_period or t < self.last_status_t):
             self.status_key, self.last_status_t = key, t
             self.pub_status.publish(cv.controller_status_msg(
                 stamp, d.source_requested, d.source_active, d.vision_stale, d.rc_failsafe,
-                d.armed and not shutdown, ref, error))
+                d.armed and not (shutdown or lost), ref, error))
 
 
 def main(args=None):

@@ -259,6 +259,10 @@ AUTOPILOT_NODE = tuple(p for p in CONTROLLER_NODE if p.name in _AUTOPILOT_SHARED
           'difference is not folded in', 'deg', (0.0, 90.0)),
     Param('max_pair_gap', _A.max_pair_gap, 'autopilot attitudes further than this from a '
           'vision stamp are not paired with it', 's', (1e-3, 1.0)),
+    Param('on_vision_loss', 'stabilize', 'vision requested (ch 5) but stale or disagreeing: '
+          'stabilize = no targets (the setpoint_fallback_mode of bridge_node, STABILIZE: the '
+          'autopilot on its own attitude and the sticks of the pilot), imu = targets on the '
+          'own attitude of the autopilot'),
     Param('target_topic', '/bridge_node/attitude_target', 'attitude target out '
           '(geometry_msgs/QuaternionStamped, base_link in map)'),
     Param('thrust_topic', '/bridge_node/thrust_target', 'thrust target out (std_msgs/Float32, '
@@ -277,6 +281,9 @@ def autopilot_config(values):
     """(ControllerParams, SupervisorConfig, AutopilotConfig, problems) of autopilot_node's
     parameter values (controller_node's defaults for the rows it does not have)."""
     params, sup, problems = controller_config({**defaults(CONTROLLER_NODE), **values})
+    if values['on_vision_loss'] not in ('stabilize', 'imu'):
+        loss = values['on_vision_loss']
+        problems.append(f'on_vision_loss {loss!r} unknown: using stabilize')
     ap = AutopilotConfig(correction_tau=values['correction_tau'],
                          max_correction_deg=values['max_correction_deg'],
                          max_pair_gap=values['max_pair_gap'])
