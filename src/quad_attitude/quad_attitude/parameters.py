@@ -286,5 +286,6 @@ def autopilot_config(values):
         problems.append(f'on_vision_loss {loss!r} unknown: using stabilize')
     ap = AutopilotConfig(correction_tau=values['correction_tau'],
                          max_correction_deg=values['max_correction_deg'],
-                         max_pair_gap=values['max_pair_gap'])
+                         max_pair_gap=values['max_pair_gap'],
+                         stop_on_vision_loss=values['on_vision_loss'] != 'imu')
     return params, sup, ap, problems

@@ -64,3 +64,67 @@ def test_history_interpolates_at_the_vision_stamp():
 def test_thrust_from_throttle():
     assert ap.thrust_target(1500) == pytest.approx(0.5)
     assert ap.thrust_target(900) == 0.0 and ap.thrust_target(2100) == 1.0
+
+
+def _loop(**kw):
+    from quad_attitude.parameters import autopilot_config, AUTOPILOT_NODE
+    from quad_common.params import defaults
+    params, sup, cfg, problems = autopilot_config({**defaults(AUTOPILOT_NODE), **kw})
+    assert not problems
+    return ap.AutopilotLoop(sup, params, cfg)
+
+
+def _fly(loop, t0, t1, rc, vision_bias=None, dt=0.01):
+    """Steps at 100 Hz from t0 to t1 with RC `rc`, the autopilot level with heading 0 (its
+    estimate), vision at 30 Hz = the autopilot's attitude rotated by vision_bias (None: no
+    vision). Returns the steps."""
+    from quad_attitude.supervisor import Stamped
+    steps, t, next_v = [], t0, t0
+    while t < t1 - 1e-9:
+        loop.rc = Stamped(t, rc)
+        if vision_bias is not None and t >= next_v:
+            q = rot.mul(rot.IDENTITY, rot.conj(vision_bias))
+            loop.on_vision(Stamped(t, tuple(rot.to_euler_rpy(q))))
+            next_v += 1 / 30
+        steps.append(loop.step(Stamped(t, (0.0, 0.0, 0.0))))
+        t += dt
+    return steps
+
+
+RC_VISION = [1500, 1500, 1400, 1500, 1900, 1000]
+
+
+def test_loop_flies_the_vision_attitude_and_stops_on_shutdown_or_vision_loss():
+    loop = _loop(correction_tau=0.1)
+    bias = _q(0.5, -0.3, 0.0)            # the autopilot's estimate is off by this
+    s = _fly(loop, 0.0, 2.0, RC_VISION, bias)[-1]
+    assert s.decision.source_active == 1 and s.target is not None and not s.held
+    # holding q_ap = target, the vision attitude is target * delta^-1 = the reference (level)
+    flown = rot.mul(s.target, rot.conj(loop.correction.delta))
+    assert rot.angle_between(flown, rot.IDENTITY) < math.radians(0.01)
+    assert rot.angle_between(loop.correction.delta, bias) < math.radians(0.01)
+    assert s.thrust == pytest.approx(0.4)
+    # ch 6 high: no target (the link falls back), then targets again
+    shut = _fly(loop, 2.0, 2.5, RC_VISION[:5] + [1900], bias)
+    assert all(x.target is None and x.held for x in shut)
+    assert any('channel 6 high' in e.text for e in shut[0].events)
+    again = _fly(loop, 2.5, 3.0, RC_VISION, bias)
+    assert again[-1].target is not None
+    # vision stops coming: stale after vision_timeout (0.3 s) -> no target (stabilize)
+    lost = _fly(loop, 3.0, 4.0, RC_VISION, None)
+    assert lost[0].target is not None and lost[-1].target is None and lost[-1].held
+    assert any('vision lost' in e.text for x in lost for e in x.events)
+
+
+def test_loop_imu_source_and_on_vision_loss_imu():
+    loop = _loop(on_vision_loss='imu')
+    bias = _q(0.5, -0.3, 0.0)
+    _fly(loop, 0.0, 1.0, RC_VISION, bias)
+    s = _fly(loop, 1.0, 2.0, RC_VISION, None)[-1]      # vision stale: the own attitude
+    assert s.decision.source_active == 0 and s.target is not None
+    assert rot.angle_between(s.target, rot.IDENTITY) < 1e-9     # the reference itself
+    ch5_low = _fly(_loop(), 0.0, 1.0, [1500, 1600, 1400, 1500, 1000, 1000], bias)[-1]
+    roll, pitch, _ = rot.to_euler_rpy(ch5_low.target)
+    assert ch5_low.decision.source_active == 0 and math.degrees(pitch) == pytest.approx(4.0)
+    off = _fly(_loop(), 0.0, 0.5, [1500, 1500, 1000, 1500, 1900, 1000], bias)[-1]
+    assert off.thrust == 0.0          # throttle at the bottom: the motors stay stopped
