@@ -23,6 +23,7 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-rosbags</exec_depend>
   <exec_depend>python3-mcap</exec_depend>
+  <exec_depend>python3-foxglove-sdk</exec_depend>
 
   <!-- and what test/ imports besides -->
   <test_depend>python3-pytest</test_depend>

@@ -29,6 +29,7 @@ setup(
             'bag_import = quad_sim.bag.importer:main',
             'evaluate = quad_sim.evaluation.cli:main',
             'rotation_sequence = quad_sim.rotation_sequence:main',
+            'live_view = quad_sim.live_view:main',
         ],
     },
 )

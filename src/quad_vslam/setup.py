@@ -24,6 +24,7 @@ setup(
         'console_scripts': [
             'camera_node = quad_vslam.camera_node:main',
             'vslam_node = quad_vslam.vslam_node:main',
+            'image_compress = quad_vslam.image_compress:main',
         ],
     },
 )
