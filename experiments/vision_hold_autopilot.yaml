@@ -16,6 +16,7 @@
     mode: GUIDED_NOGPS
     attitude_target_enabled: true
     setpoint_fallback_mode: STABILIZE   # targets stopped (ch 6, autopilot_node gone): pilot
+    setpoint_timeout: 1.0        # [s wall] a loaded 2-core machine delays the targets at times
     vision_enabled: true
 /dcm_node:
   ros__parameters:

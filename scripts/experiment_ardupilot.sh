@@ -66,32 +66,10 @@ FLY_FROM=32.0   # [s] sim time of the scenario's spin-up (30 s) + 2 s
 [ -n "$DURATION" ] && SIM_ARGS+=(-p "duration:=$(python -c "print(float('$DURATION'))")")
 [ -n "$SEED" ] && SIM_ARGS+=(-p "seed:=$SEED")
 
-PIDS=(); NAMES=()
-cleanup() {
-  local pid i
-  for pid in "${PIDS[@]}"; do kill -0 "$pid" 2>/dev/null && kill -INT "$pid" 2>/dev/null || true; done
-  for _ in $(seq 100); do
-    local alive=0
-    for pid in "${PIDS[@]}"; do kill -0 "$pid" 2>/dev/null && alive=1; done
-    [ $alive = 0 ] && break
-    sleep 0.1
-  done
-  for i in "${!PIDS[@]}"; do
-    pid="${PIDS[$i]}"
-    if kill -0 "$pid" 2>/dev/null; then
-      echo "experiment: ${NAMES[$i]} (pid $pid) ignored SIGINT; killing" >&2
-      kill -KILL "$pid" 2>/dev/null || true
-    fi
-  done
-  PIDS=()
-}
+# shellcheck source=procs.sh
+source "$ROOT/scripts/procs.sh"
 trap cleanup EXIT
 trap 'exit 130' INT TERM
-start() {  # start LABEL PKG EXE ARGS...
-  local label="$1"; shift
-  "$ROOT/scripts/ros2run" "$@" > "$RUN/logs/$label.log" 2>&1 &
-  PIDS+=($!); NAMES+=("$label")
-}
 
 start bag_record quad_sim bag_record -o "$RUN/bag" --zstd --all \
   -x /rosout /parameter_events /vslam/debug_image --ros-args -p use_sim_time:=true

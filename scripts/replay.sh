@@ -40,26 +40,10 @@ export ROS_DOMAIN_ID="${QUAD_DOMAIN_ID:-$(( 60 + RANDOM % 40 ))}"
 export ROS_LOG_DIR="$RUN/logs/ros"
 "$ROOT/scripts/ros2run" quad_sim bag_info --no-verify "$BAG" > /dev/null  # clear error if bad
 
-PIDS=()
-cleanup() {
-  local pid
-  for pid in "${PIDS[@]}"; do kill -INT "$pid" 2>/dev/null || true; done
-  for _ in $(seq 100); do
-    local alive=0
-    for pid in "${PIDS[@]}"; do kill -0 "$pid" 2>/dev/null && alive=1; done
-    [ $alive = 0 ] && break
-    sleep 0.1
-  done
-  for pid in "${PIDS[@]}"; do kill -KILL "$pid" 2>/dev/null || true; done
-  PIDS=()
-}
+# shellcheck source=procs.sh
+source "$ROOT/scripts/procs.sh"
 trap cleanup EXIT
 trap 'exit 130' INT TERM
-start() {
-  local label="$1"; shift
-  "$ROOT/scripts/ros2run" "$@" > "$RUN/logs/$label.log" 2>&1 &
-  PIDS+=($!)
-}
 start bag_record quad_sim bag_record -o "$RUN/bag" --zstd --all -x /rosout /parameter_events \
   /camera/image_raw /vslam/debug_image --ros-args -p use_sim_time:=true
 start dcm_node quad_attitude dcm_node --ros-args --params-file "$PARAMS"
