@@ -34,8 +34,10 @@ def hand_moved(hm):
               f'{f(vt.get(axis, {}).get("rms_deg"))}  '
               f'(alignment removed {f(va.get(axis, {}).get("rms_deg"))})  '
               f'DCM {f(dt.get(axis, {}).get("rms_deg"))} deg')
+    # (sim time the vision node took: it depends on the machine, unlike the attitude figures,
+    # which a lockstep run repeats exactly)
     print(f'  latency (image -> pose)        ~1000 ms      {f(lat.get("median"), "{:6.1f}")} ms '
-          f'median, p99 {f(lat.get("p99"), "{:6.1f}")} ms')
+          f'median, p99 {f(lat.get("p99"), "{:6.1f}")} ms (varies with the machine)')
     print(f'  estimate rate                  10 Hz         {f(v.get("rate_hz"), "{:6.1f}")} Hz')
 
 

@@ -2,7 +2,7 @@
 # Run one thesis experiment in simulation with the real node graph, record it, evaluate it.
 #
 #   scripts/experiment.sh NAME [--out DIR] [--duration S] [--realtime] [--seed N]
-#                              [--no-eval] [--vslam-params FILE]
+#                              [--no-eval] [--vslam-params FILE] [--autopilot]
 #
 # NAME: single_axis | hand_moved | vision_hold | imu_hold  (experiments/NAME.yaml holds the
 # parameters of every node; experiments/NAME.nodes lists the nodes it needs).
@@ -13,6 +13,10 @@
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 NAME="${1:-}"
+# --autopilot: the same experiment flown by ArduPilot SITL (scripts/experiment_ardupilot.sh).
+for arg in "$@"; do
+  [ "$arg" = --autopilot ] && exec "$ROOT/scripts/experiment_ardupilot.sh" "$@"
+done
 [ -n "$NAME" ] && [ -f "$ROOT/experiments/$NAME.yaml" ] || {
   echo "usage: $0 {single_axis|hand_moved|vision_hold|imu_hold} [--out DIR] [--duration S]" \
        "[--realtime] [--seed N] [--no-eval]" >&2
@@ -57,48 +61,41 @@ SIM_ARGS=(--params-file "$PARAMS" -p "start_subscribers:=$SUBS")
 [ -n "$SEED" ] && SIM_ARGS+=(-p "seed:=$SEED")
 [ "$REALTIME" = 1 ] && SIM_ARGS+=(-p time_mode:=realtime)
 
-PIDS=()
-NAMES=()
-cleanup() {
-  # SIGINT every node still running, then SIGKILL what is left after 10 s.
-  local pid i
-  for i in "${!PIDS[@]}"; do
-    pid="${PIDS[$i]}"
-    kill -0 "$pid" 2>/dev/null && kill -INT "$pid" 2>/dev/null || true
-  done
-  for _ in $(seq 100); do
-    local alive=0
-    for pid in "${PIDS[@]}"; do kill -0 "$pid" 2>/dev/null && alive=1; done
-    [ $alive = 0 ] && break
-    sleep 0.1
-  done
-  for i in "${!PIDS[@]}"; do
-    pid="${PIDS[$i]}"
-    if kill -0 "$pid" 2>/dev/null; then
-      echo "experiment: ${NAMES[$i]} (pid $pid) ignored SIGINT; killing" >&2
-      kill -KILL "$pid" 2>/dev/null || true
-    fi
-  done
-  PIDS=()
-}
+# In lockstep with lockstep_vision, a frame's pose is certain to have arrived only from
+# t_frame + vision_delay on (the sim waits for its /vslam/status then): the controller uses a
+# pose from then on, so every run of the same flight is the same (controller_node's
+# vision_delay, the sim's rounded to its physics ticks as the sim rounds it).
+CTL_ARGS=()
+if [ "$REALTIME" = 0 ]; then
+  VISION_DELAY="$(python - "$PARAMS" <<'PY'
+import sys
+import yaml
+p = (yaml.safe_load(open(sys.argv[1])) or {}).get('/sim_node', {}).get('ros__parameters', {})
+if p.get('time_mode') == 'lockstep' and p.get('lockstep_vision', False):
+    rate = float(p.get('physics_rate_hz', 1200))
+    print(round(float(p.get('vision_delay', 0.1)) * rate) / rate)
+PY
+)"
+  [ -n "$VISION_DELAY" ] && CTL_ARGS+=(-p "vision_delay:=$VISION_DELAY")
+fi
+
+# shellcheck source=procs.sh
+source "$ROOT/scripts/procs.sh"
 trap cleanup EXIT
 trap 'exit 130' INT TERM
 
-start() {  # start NAME PKG EXE ARGS...
-  local label="$1"; shift
-  "$ROOT/scripts/ros2run" "$@" > "$RUN/logs/$label.log" 2>&1 &
-  PIDS+=($!); NAMES+=("$label")
-}
-
 start bag_record quad_sim bag_record -o "$RUN/bag" --zstd --all \
   -x /rosout /parameter_events /vslam/debug_image --ros-args -p use_sim_time:=true
-sleep 1.0
+OUTPUTS=()   # the nodes' output topics: recorded from their first message
 for node in "${NODES[@]}"; do
   case "$node" in
-    dcm) start dcm_node quad_attitude dcm_node --ros-args --params-file "$PARAMS" ;;
+    dcm) start dcm_node quad_attitude dcm_node --ros-args --params-file "$PARAMS"
+         OUTPUTS+=(/imu/data) ;;
     controller) start controller_node quad_attitude controller_node --ros-args \
-                  --params-file "$PARAMS" ;;
+                  --params-file "$PARAMS" "${CTL_ARGS[@]}"
+                OUTPUTS+=(/motors/command /controller/status) ;;
     vslam)
+      OUTPUTS+=(/vslam/pose /vslam/status)
       if [ -n "$EXTRA_VSLAM" ]; then
         start vslam_node quad_vslam vslam_node --ros-args --params-file "$PARAMS" \
           --params-file "$EXTRA_VSLAM"
@@ -108,7 +105,19 @@ for node in "${NODES[@]}"; do
     *) echo "experiment: unknown node '$node' in $NAME.nodes" >&2; exit 2 ;;
   esac
 done
-sleep 2.0  # discovery before the sim starts the clock
+# The sim starts the clock once the recorder and the IMU consumers listen to it; before that,
+# the recorder must have subscribed the nodes' outputs (a reliable message published before
+# the match is lost to it): wait for its log lines (the nodes and their peers are up then).
+for _ in $(seq 300); do
+  missing=0
+  for topic in "${OUTPUTS[@]}"; do
+    grep -q "subscribed $topic " "$RUN/logs/bag_record.log" 2>/dev/null || missing=1
+  done
+  [ $missing = 0 ] && break
+  sleep 0.1
+done
+[ $missing = 0 ] || echo "experiment: warning: bag_record has not subscribed every output" \
+  "of ${NODES[*]} after 30 s; starting anyway" >&2
 echo "experiment $NAME: running (logs in $RUN/logs)"
 T0=$(date +%s.%N)
 "$ROOT/scripts/ros2run" quad_sim sim_node --ros-args "${SIM_ARGS[@]}" \
@@ -128,6 +137,15 @@ if [ $SIM_RC -ne 0 ]; then
   exit 1
 fi
 python -c "print('experiment $NAME: done in %.1f s wall; bag $RUN/bag' % ($T1 - $T0))"
+# A lockstep run is the same on every machine unless an answer timed out (the machine too
+# busy for lockstep_timeout): then say so, its figures may differ from another run's.
+if [ "$REALTIME" = 0 ]; then
+  if grep -q 'lockstep timeouts=[1-9]' "$RUN/logs/sim_node.log" \
+     || grep -q 'no /imu/data within' "$RUN/logs/controller_node.log" 2>/dev/null; then
+    echo "experiment $NAME: warning: lockstep answers timed out (see $RUN/logs); this run" \
+      "depended on the machine's load" >&2
+  fi
+fi
 if [ "$EVAL" = 1 ]; then
   "$ROOT/scripts/ros2run" quad_sim evaluate "$RUN/bag" --name "$NAME" --out "$OUT" --merge
 fi

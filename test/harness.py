@@ -14,9 +14,9 @@ Usage (in a pytest test)::
         # exited non-zero, had to be killed, or left a child process behind.
 
 Every graph gets its own ROS_DOMAIN_ID (allocated with a lock file, so concurrent test runs
-on one machine never share one), ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and a private
-ROS_LOG_DIR. Executables are resolved the way `ros2 run` resolves them (ament index prefix,
-then lib/<pkg>/<exe>).
+on one machine never share one; QUAD_DOMAIN_ID first, if set),
+ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and a private ROS_LOG_DIR. Executables are resolved
+the way `ros2 run` resolves them (ament index prefix, then lib/<pkg>/<exe>).
 """
 import fcntl
 import os
@@ -39,9 +39,14 @@ _LOCK_DIR = pathlib.Path('/tmp/quad_test_domains')
 
 
 def _allocate_domain():
-    """Return (domain_id, open lock file); the id is ours while the file stays locked."""
+    """Return (domain_id, open lock file); the id is ours while the file stays locked.
+
+    QUAD_DOMAIN_ID, if set (a domain of the caller's own), is tried first."""
     _LOCK_DIR.mkdir(exist_ok=True)
     start = os.getpid() % len(_DOMAIN_IDS)
+    own = os.environ.get('QUAD_DOMAIN_ID', '')
+    if own.isdigit() and int(own) in _DOMAIN_IDS:
+        start = _DOMAIN_IDS.index(int(own))
     for i in range(len(_DOMAIN_IDS)):
         dom = _DOMAIN_IDS[(start + i) % len(_DOMAIN_IDS)]
         f = open(_LOCK_DIR / f'{dom}.lock', 'w')
@@ -215,11 +220,19 @@ class RosGraph:
         A process that needs SIGKILL, or exits with a code other than `expect_code`
         (None = any), is recorded as a failure of the test.
         """
+        self._signal(proc, sig)
+        return self._reap(proc, timeout, expect_code, sig)
+
+    def _signal(self, proc, sig):
         if proc.poll() is None:
             try:
                 os.killpg(proc.pid, sig)
             except ProcessLookupError:
                 pass
+
+    def _reap(self, proc, timeout, expect_code, sig):
+        """The rest of stop() once `sig` has been sent."""
+        if proc.poll() is None:
             try:
                 proc.popen.wait(timeout)
             except subprocess.TimeoutExpired:
@@ -303,9 +316,13 @@ class RosGraph:
 
     # -- lifetime -------------------------------------------------------------------------
     def close(self):
-        for p in self.procs:
-            if p.poll() is None:
-                self.stop(p)
+        # every process still running is stopped as by stop(), all signalled at once (their
+        # shutdowns overlap: a graph of five nodes does not take five shutdowns)
+        running = [p for p in self.procs if p.poll() is None]
+        for p in running:
+            self._signal(p, signal.SIGINT)
+        for p in running:
+            self._reap(p, 10.0, 0, signal.SIGINT)
         self.executor.shutdown(timeout_sec=1.0)
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)

@@ -75,12 +75,8 @@ def _netns(pid):
 
 
 def wait_until(pred, timeout, period=0.05):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if pred():
-            return True
-        time.sleep(period)
-    return bool(pred())
+    from harness import wait_until as harness_wait_until
+    return harness_wait_until(pred, timeout, period)
 
 
 class Proc:

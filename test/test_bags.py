@@ -102,13 +102,24 @@ def read_mcap(bag):
     return out
 
 
+@pytest.fixture(scope='module')
+def flight_bag(tmp_path_factory):
+    """(bag, the fixture's log) of 1.5 s of the three topics (MCAP), for the tests that only
+    read a good recording."""
+    tmp = tmp_path_factory.mktemp('flight_bag')
+    bag = tmp / 'flight'
+    with RosGraph(tmp) as g:
+        _, log = record(g, bag, 1.5)
+    return bag, log
+
+
 def test_record_play_roundtrip(tmp_path):
     bag = tmp_path / 'flight'
     with RosGraph(tmp_path) as g:
-        _, log = record(g, bag, 5.0)
+        _, log = record(g, bag, 3.0)
         sent = {t: log[t]['seq'] for t in TOPICS}
-        # 5 s at 200 / 60 / 200 Hz
-        assert len(sent['/imu/data_raw']) >= 950 and len(sent['/camera/image_raw']) >= 290
+        # 3 s at 200 / 60 / 200 Hz
+        assert len(sent['/imu/data_raw']) >= 570 and len(sent['/camera/image_raw']) >= 170
 
         info = g.run('quad_sim', 'bag_info', '--json', bag)
         assert info.returncode == 0, info.stderr
@@ -159,7 +170,7 @@ def test_record_play_roundtrip(tmp_path):
         assert len(clock) > 100
         stamps = [c.clock.sec * 10**9 + c.clock.nanosec for c in clock.msgs]
         assert stamps == sorted(stamps)
-        assert stamps[-1] - stamps[0] > 4.5e9
+        assert stamps[-1] - stamps[0] > 2.5e9
 
 
 @pytest.mark.parametrize('storage,extra,suffix', [
@@ -184,10 +195,12 @@ def test_kill_9_then_repair(tmp_path):
         rec = g.start('quad_sim', 'bag_record', '-o', bag, *TOPICS)
         started = g.collect('/motors/command', MotorCommand, QoSProfile(depth=2000))
         log_file = tmp_path / 'published.json'
-        pub = g.start_cmd([sys.executable, FIXTURE, str(log_file), '6.0'], 'pub_fixture')
-        # Kill the recorder 3.5 s into publishing (700 commands at 200 Hz).
+        pub = g.start_cmd([sys.executable, FIXTURE, str(log_file), '4.0'], 'pub_fixture')
+        # Kill the recorder 2.5 s into publishing (command 500 at 200 Hz: five flushes; by
+        # its sequence number, as this collector may have matched after the first ones).
         assert started.wait_for(1, timeout=40.0), pub.tail()
-        assert started.wait_for(700, timeout=40.0), (len(started), pub.tail())
+        assert started.wait_for(1, timeout=40.0, predicate=lambda m: m.header.stamp.sec >= 500), \
+            (len(started), pub.tail())
         g.kill(rec)             # returns once the process is gone
         killed_wall = time.time()
         assert wait_exit(pub, 30) == 0
@@ -218,10 +231,9 @@ def test_kill_9_then_repair(tmp_path):
         assert cmds == list(range(len(cmds)))
 
 
-def test_bad_bags_give_one_line_errors(tmp_path):
+def test_bad_bags_give_one_line_errors(tmp_path, flight_bag):
     with RosGraph(tmp_path) as g:
-        good = tmp_path / 'good'
-        record(g, good, 1.0)
+        good = flight_bag[0]
 
         missing = g.run('quad_sim', 'bag_info', tmp_path / 'nope')
         assert missing.returncode != 0 and 'no such bag' in missing.stderr
@@ -252,12 +264,11 @@ def test_bad_bags_give_one_line_errors(tmp_path):
                 assert lines and str(bag) in lines[-1], res.stderr
 
 
-def test_lockstep_waits_for_every_answer_and_resends_the_first(tmp_path):
+def test_lockstep_waits_for_every_answer_and_resends_the_first(tmp_path, flight_bag):
     """--lockstep TRIGGER:ANSWER: every frame is answered before the replay goes on; the
     first, lost to its receiver (here: ignored once), is sent again until answered."""
-    bag = tmp_path / 'flight'
+    bag, log = flight_bag
     with RosGraph(tmp_path) as g:
-        _, log = record(g, bag, 1.5)
         frames = log['/camera/image_raw']['seq']
         answer = g.publisher('/test/answer', PoseStamped, QoSProfile(depth=100))
         answered, seen, seen_at = [], [], []

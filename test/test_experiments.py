@@ -32,8 +32,9 @@ def runs(tmp_path_factory):
     out = tmp_path_factory.mktemp('experiments')
     run_script([str(ROOT / 'scripts' / 'experiment.sh'), 'hand_moved', '--out', str(out),
                 '--duration', '12'], timeout=600)
+    # 16 s: spin-up, hold, and the first RC yaw step (at 12 s) with 4 s to settle
     run_script([str(ROOT / 'scripts' / 'experiment.sh'), 'vision_hold', '--out', str(out),
-                '--duration', '24'], timeout=900)
+                '--duration', '16'], timeout=900)
     return out
 
 

@@ -256,9 +256,15 @@ def test_controller_node(tmp_path):
         low = [1500, 1500, 1000, 1500, 1000, 1000]
         m = wait_cmd(f.run(40, ch=low))
         assert list(m.pwm_us) == [1000] * 4 and not m.armed
-        # 3. throttle near hover, level: armed, equal rotors at the collective
+        # 3. throttle near hover, level: armed, equal rotors at the collective. The step of a
+        # sample uses the RC stamped before it: the hover RC stamped with the first sample
+        # (and sent before it) counts from the next one, however early it arrived.
         hover = [1500, 1500, 1400, 1500, 1000, 1000]
-        m = wait_cmd(f.run(40, ch=hover))
+        m = wait_cmd(f.run(1, ch=hover))
+        assert list(m.pwm_us) == [1000] * 4 and not m.armed
+        m = wait_cmd(f.run(1))
+        assert m.armed
+        m = wait_cmd(f.run(38, ch=hover))
         assert m.armed and int(max(m.pwm_us)) - int(min(m.pwm_us)) <= 2
         assert 1390 <= m.pwm_us[0] <= 1410
         st = last_status()

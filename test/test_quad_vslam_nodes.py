@@ -3,7 +3,7 @@ import os
 import time
 
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped, Quaternion
-from harness import RosGraph
+from harness import RosGraph, wait_until
 import numpy as np
 import pytest
 from quad_interfaces.msg import VslamStatus
@@ -222,7 +222,10 @@ def test_camera_node_errors(tmp_path):
         # a missing device is reported and retried, not a crash
         dev = g.start('quad_vslam', 'camera_node', params={'source': '/dev/video97',
                                                            'retry_period': 0.2})
-        time.sleep(3.0)
+        assert wait_until(lambda: 'cannot be opened; retrying' in dev.output()
+                          or dev.poll() is not None, 20.0), dev.tail()
+        # then five retry periods: it keeps retrying (a crash would end it)
+        wait_until(lambda: dev.poll() is not None, 1.0)
         g.assert_running(dev)
         assert 'cannot be opened; retrying' in dev.output()
         g.stop(dev)

@@ -55,3 +55,4 @@
     max_dt: 0.1  # longer gaps between IMU samples are not integrated [s]
     imu_sync_timeout: 0.02  # wait at most this long (wall clock) for the /imu/data sample of a raw sample before answering it with the latest attitude; 0 = no wait [s]
     status_rate_hz: 10.0  # status publication rate [Hz]
+    vision_delay: 0.0  # a /vslam/pose is used from the first IMU sample stamped more than this after it; in lockstep the vision_delay of sim_node (by then the sim has waited for the frame), 0 = as poses come [s]

@@ -33,8 +33,11 @@ class DcmNode(Node):
         self.pub = self.create_publisher(Imu, '/imu/data',
                                          reliable(100) if rel else SENSOR_DATA)
         qos = reliable(100) if rel else sensor_data(100)
-        self.create_subscription(Imu, '/imu/data_raw', self.on_imu, qos)
+        # The magnetometer first: when both are ready in one executor wait, the executor takes
+        # them in the order they were made, so a field sample stamped before an IMU sample is
+        # in the history when that sample is estimated (results then depend on stamps only).
         self.create_subscription(MagneticField, '/imu/mag', self.on_mag, qos)
+        self.create_subscription(Imu, '/imu/data_raw', self.on_imu, qos)
 
     def log(self):
         log(self.core.take_events(), self.get_logger(), self.warn_once)

@@ -54,6 +54,7 @@ class DcmEstimator:
         self.state = None           # dcm.DcmState once initialised
         self.last_t = None          # stamp of the last sample used [s]
         self.first_t = None         # stamp of the first start-up sample [s]
+        self._init_last = None      # stamp of the newest start-up sample [s]
         self._init_acc, self._init_mag = [], {}
         self.mags = collections.deque(maxlen=MAG_HISTORY)   # (t, (x, y, z))
         self.gaps = GapLog()
@@ -121,6 +122,13 @@ class DcmEstimator:
         if self.first_t is None:
             self.first_t = t
             self._init_acc, self._init_mag = [], {}
+        elif t <= self._init_last:
+            # a sample sent again (lockstep re-sends unanswered ones) or out of order: once
+            if self._init_last - t > self.cfg.reset_jump:
+                self.first_t, self._init_acc, self._init_mag = t, [], {}   # time reset
+            else:
+                return None
+        self._init_last = t
         # Average the first init_average seconds of samples: one noisy sample would start
         # the estimate a degree or more off in tilt and heading.
         self._init_acc.append(tuple(accel))

@@ -187,6 +187,9 @@ CONTROLLER_NODE = _axis('roll') + _axis('pitch') + _axis('yaw') + (
           'wait at most this long (wall clock) for the /imu/data sample of a raw sample '
           'before answering it with the latest attitude; 0 = no wait', 's', (0.0, 10.0)),
     Param('status_rate_hz', 10.0, 'status publication rate', 'Hz', (0.1, 100.0)),
+    Param('vision_delay', 0.0, 'a /vslam/pose is used from the first IMU sample stamped more '
+          'than this after it; in lockstep the vision_delay of sim_node (by then the sim '
+          'has waited for the frame), 0 = as poses come', 's', (0.0, 5.0)),
 )
 
 CONTROLLER_YAML_HEADER = """controller_node parameters (quad_attitude; two-loop PID, thesis

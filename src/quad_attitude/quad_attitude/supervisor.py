@@ -3,6 +3,13 @@
 One `Supervisor.step(t, rc, att_imu, att_vision, controller_armed)` per IMU sample (stamp
 ``t``) decides, from the latest inputs and their stamps (all times are message stamps):
 
+* **Inputs by stamp.** The RC and vision inputs of the sample stamped t are the newest ones
+  stamped *before* t (`StampHistory.before`; vision: more than the node's ``vision_delay``
+  before), not the newest that happened to arrive: what a step uses depends on stamps only,
+  so a lockstep simulation (which publishes the RC sample of t after the IMU sample of t,
+  and guarantees a frame's pose only from t_frame + vision_delay on) gives the same flight
+  on every run, whatever the machine's load.
+
 * **Stamps.** dt from the previous sample; a stamp going back, or a gap longer than
   ``max_dt``, gives dt = 0 (the controller's integrators are not advanced).
 * **RC.** Lost when the last /rc/in is older than ``rc_timeout``: failsafe, level reference
@@ -22,6 +29,7 @@ One `Supervisor.step(t, rc, att_imu, att_vision, controller_armed)` per IMU samp
 The `Decision` carries the result with named fields; its `events` are the log lines of the
 step (see quad_attitude.events).
 """
+import collections
 from dataclasses import dataclass
 import math
 from typing import NamedTuple, Optional, Sequence, Tuple
@@ -70,6 +78,32 @@ class Decision(NamedTuple):
     reason: str                     # 'rc', 'failsafe', 'failsafe_disarmed', 'no_rc',
     #                                 'no_attitude'
     events: Tuple[Event, ...] = ()
+
+
+class StampHistory:
+    """The last inputs of one stream, by stamp (integer nanoseconds).
+
+    `before(ns)` is the newest input stamped strictly before ns, whatever came after it, so
+    the choice depends on stamps, not on the arrival order of different streams. A stamp at
+    or before the newest one replaces the inputs stamped from it on (a time reset, or the
+    same stamp sent again)."""
+
+    def __init__(self, size=64):
+        self._items = collections.deque(maxlen=size)    # (ns, item), stamps increasing
+
+    def add(self, ns, item):
+        while self._items and self._items[-1][0] >= ns:
+            self._items.pop()
+        self._items.append((ns, item))
+
+    def before(self, ns):
+        for stamp, item in reversed(self._items):
+            if stamp < ns:
+                return item
+        return None
+
+    def __len__(self):
+        return len(self._items)
 
 
 def rc_problem(channels):

@@ -140,3 +140,26 @@ def test_magnetometer_chosen_by_stamp_not_arrival():
         s = est.on_imu(t, (0, 0, 0.1), accel)
     no_mag = rpy_deg(s)[2]
     assert no_mag == pytest.approx(90.0 + math.degrees(0.1 * 0.75), abs=1.0)
+
+
+def test_startup_counts_a_sample_sent_again_once():
+    """Lockstep re-sends an unanswered IMU sample with its stamp: the start-up average must
+    be the same as without the repeat (it counted the first sample twice before)."""
+    cfg = EstimatorConfig(init_average=0.05, params=dcm.DcmParams(use_mag=False))
+    samples = [(round(k * DT, 6), (0.5 * (k == 0), 0.0, G)) for k in range(12)]
+    states = []
+    for repeat in (False, True):
+        est = DcmEstimator(cfg)
+        out = None
+        for k, (t, acc) in enumerate(samples):
+            out = est.on_imu(t, (0.0, 0.0, 0.0), acc) or out
+            if repeat and k == 0:
+                est.on_imu(t, (0.0, 0.0, 0.0), acc)     # the same sample again
+        states.append(rpy_deg(out))
+    np.testing.assert_array_equal(states[0], states[1])
+    # a real time reset during the start-up restarts the average
+    est = DcmEstimator(cfg)
+    est.on_imu(5.0, (0.0, 0.0, 0.0), (3.0, 0.0, G))
+    for t, acc in samples:
+        out = est.on_imu(t, (0.0, 0.0, 0.0), (0.0, 0.0, G)) or out
+    np.testing.assert_allclose(rpy_deg(out)[:2], [0.0, 0.0], atol=1e-9)

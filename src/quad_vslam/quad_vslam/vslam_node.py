@@ -370,6 +370,9 @@ class VslamNode(Node):
                 raise      # shutting down otherwise: the context is gone
 
     def _publish_all(self, img_msg, res, img, t_wall0):
+        # The pose before the status: a lockstep sim_node goes on past t_frame + vision_delay
+        # once the status has come, and controller_node uses the pose from then on (so it
+        # must already be on its way).
         header = img_msg.header
         pose = PoseStamped()
         pose.header.stamp = header.stamp
