@@ -1,4 +1,5 @@
-"""Pure helpers of live_view: ROS 2 message definitions for Foxglove channels, QoS choice.
+"""The pure part of live_view: its parameters, ROS 2 message definitions for Foxglove
+channels, QoS choice.
 
 A Foxglove channel of a ROS 2 topic carries CDR payloads (message encoding "cdr") and a
 schema of encoding "ros2msg": the topic type's .msg text followed by the text of every
@@ -6,9 +7,20 @@ message type it uses, each introduced by a separator line and `MSG: pkg/Type`, t
 foxglove_bridge and rosbag2/MCAP write it. The .msg texts come from a `load(pkg, name)`
 callable (live_view reads them from the packages' installed share/<pkg>/msg/<name>.msg).
 """
+import importlib
+import os
 import re
 
+from ament_index_python.packages import get_package_share_directory, PackageNotFoundError
+from quad_common.params import Param
+
 SEPARATOR = '=' * 80
+
+DEFAULT_TOPICS = [
+    '/sim/ground_truth', '/imu/data', '/vslam/pose', '/vslam/status', '/controller/status',
+    '/mavlink/status', '/camera/image_raw/compressed', '/vslam/debug_image/compressed',
+    '/vslam/map', '/rc/in',
+]
 
 PRIMITIVES = frozenset((
     'bool', 'byte', 'char', 'float32', 'float64', 'int8', 'uint8', 'int16', 'uint16',
@@ -114,3 +126,33 @@ def format_counts(counts):
         return '(no topics)'
     width = max(len(t) for t in counts)
     return '\n'.join(f'  {t:<{width}}  {n}' for t, n in sorted(counts.items()))
+
+
+def load_msg_text(pkg, name):
+    """The installed .msg text of pkg/msg/name (share/<pkg>/msg/<name>.msg)."""
+    try:
+        share = get_package_share_directory(pkg)
+    except PackageNotFoundError as e:
+        raise LookupError(f'package {pkg} not found') from e
+    path = os.path.join(share, 'msg', name + '.msg')
+    try:
+        with open(path) as f:
+            return f.read()
+    except OSError as e:
+        raise LookupError(f'no message definition {path}') from e
+
+
+def message_class(type_name):
+    pkg, name = split_type(type_name)
+    return getattr(importlib.import_module(f'{pkg}.msg'), name)
+
+
+# live_view's parameters
+LIVE_VIEW = (
+    Param('host', '127.0.0.1', 'address the WebSocket server binds to (0.0.0.0 = every '
+          'interface: anyone on the network can then read the topics)'),
+    Param('port', 8765, 'WebSocket port; 0 = any free port (logged)', '', (0, 65535)),
+    Param('topics', DEFAULT_TOPICS, 'ROS topics served as Foxglove channels'),
+    Param('discovery_period', 1.0, 'look for topics not yet in the graph this often', 's',
+          (0.05, 60.0)),
+)

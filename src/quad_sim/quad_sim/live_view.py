@@ -7,60 +7,22 @@ serialized CDR bytes exactly as received (a raw subscription: nothing is deseria
 Connect Foxglove to ws://<host>:<port> ("Open connection" → Foxglove WebSocket) and load
 docs/foxglove_layout.json. Per-topic message counts are logged at shutdown.
 """
-import importlib
-import os
 import sys
 import time
 
-from ament_index_python.packages import get_package_share_directory, PackageNotFoundError
 import foxglove
 from quad_common import node as qnode
-from quad_common.params import Param
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 
 from . import foxglove_channels as fc
-
-DEFAULT_TOPICS = [
-    '/sim/ground_truth', '/imu/data', '/vslam/pose', '/vslam/status', '/controller/status',
-    '/mavlink/status', '/camera/image_raw/compressed', '/vslam/debug_image/compressed',
-    '/vslam/map', '/rc/in',
-]
-
-LIVE_VIEW = (
-    Param('host', '127.0.0.1', 'address the WebSocket server binds to (0.0.0.0 = every '
-          'interface: anyone on the network can then read the topics)'),
-    Param('port', 8765, 'WebSocket port; 0 = any free port (logged)', '', (0, 65535)),
-    Param('topics', DEFAULT_TOPICS, 'ROS topics served as Foxglove channels'),
-    Param('discovery_period', 1.0, 'look for topics not yet in the graph this often', 's',
-          (0.05, 60.0)),
-)
-
-
-def load_msg_text(pkg, name):
-    """The installed .msg text of pkg/msg/name (share/<pkg>/msg/<name>.msg)."""
-    try:
-        share = get_package_share_directory(pkg)
-    except PackageNotFoundError as e:
-        raise LookupError(f'package {pkg} not found') from e
-    path = os.path.join(share, 'msg', name + '.msg')
-    try:
-        with open(path) as f:
-            return f.read()
-    except OSError as e:
-        raise LookupError(f'no message definition {path}') from e
-
-
-def message_class(type_name):
-    pkg, name = fc.split_type(type_name)
-    return getattr(importlib.import_module(f'{pkg}.msg'), name)
 
 
 class LiveView(Node):
 
     def __init__(self):
         super().__init__('live_view')
-        p = qnode.declare(self, LIVE_VIEW)
+        p = qnode.declare(self, fc.LIVE_VIEW)
         self.wanted = [str(t) for t in p['topics'] if str(t)]
         self._warn_once = qnode.WarnOnce(self.get_logger())
         self.fg_context = foxglove.Context()
@@ -106,8 +68,8 @@ class LiveView(Node):
 
     def _serve(self, topic, type_name):
         try:
-            cls = message_class(type_name)
-            definition = fc.message_definition(type_name, load_msg_text)
+            cls = fc.message_class(type_name)
+            definition = fc.message_definition(type_name, fc.load_msg_text)
         except (LookupError, ValueError, ImportError, AttributeError) as e:
             self._warn_once(('schema', topic), f'{topic} ({type_name}) not served: {e}')
             self.subs[topic] = None         # do not retry every period

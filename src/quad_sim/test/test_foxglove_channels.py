@@ -7,7 +7,6 @@ from mcap_ros2._dynamic import generate_dynamic
 import pytest
 from quad_interfaces.msg import VslamStatus
 from quad_sim import foxglove_channels as fc
-from quad_sim.live_view import DEFAULT_TOPICS, load_msg_text
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import Imu
 
@@ -72,7 +71,7 @@ def test_installed_definition_decodes_rclpy_cdr(type_name, msg):
     if type_name.endswith('PoseStamped'):
         msg.pose.orientation.w = 0.5
         msg.pose.orientation.x = 0.5
-    text = fc.message_definition(type_name, load_msg_text)
+    text = fc.message_definition(type_name, fc.load_msg_text)
     decode = generate_dynamic(fc.ros_schema_name(type_name), text)[
         fc.ros_schema_name(type_name)]
     got = decode(serialize_message(msg))
@@ -125,7 +124,7 @@ def test_layout_uses_served_topics():
             topics.add(cfg['imageMode']['imageTopic'])
         for t in cfg.get('topics', {}):
             topics.add(t)
-    assert topics <= set(DEFAULT_TOPICS), topics - set(DEFAULT_TOPICS)
+    assert topics <= set(fc.DEFAULT_TOPICS), topics - set(fc.DEFAULT_TOPICS)
     for t in ('/vslam/debug_image/compressed', '/vslam/map', '/vslam/status',
               '/controller/status', '/mavlink/status', '/vslam/pose', '/imu/data',
               '/sim/ground_truth'):

@@ -6,6 +6,7 @@ images, "bgr8" for colour), e.g. "mono8; jpeg compressed mono8".
 """
 import cv2
 import numpy as np
+from quad_common.params import Param
 
 # encoding → (channels, JPEG pixel encoding, conversion to what cv2.imencode wants)
 ENCODINGS = {
@@ -65,3 +66,11 @@ def decode_jpeg(fmt, data):
     if img is None:
         raise ImageError('not a decodable JPEG')
     return img
+
+
+# image_compress's parameters
+IMAGE_COMPRESS = (
+    Param('topic', '/camera/image_raw', 'sensor_msgs/Image input; the output is '
+          '<topic>/compressed'),
+    Param('jpeg_quality', 80, 'JPEG quality', '', (1, 100)),
+)

@@ -10,24 +10,17 @@ import array
 import sys
 
 from quad_common import node as qnode
-from quad_common.params import Param
 from rclpy.node import Node
 from sensor_msgs.msg import CompressedImage, Image
 
 from . import compression
-
-IMAGE_COMPRESS = (
-    Param('topic', '/camera/image_raw', 'sensor_msgs/Image input; the output is '
-          '<topic>/compressed'),
-    Param('jpeg_quality', 80, 'JPEG quality', '', (1, 100)),
-)
 
 
 class ImageCompress(Node):
 
     def __init__(self):
         super().__init__('image_compress')
-        p = qnode.declare(self, IMAGE_COMPRESS)
+        p = qnode.declare(self, compression.IMAGE_COMPRESS)
         topic = str(p['topic']).rstrip('/')
         if not topic:
             raise ValueError('topic must not be empty')
