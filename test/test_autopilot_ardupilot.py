@@ -68,9 +68,9 @@ def test_ardupilot_flies_quad_sim_on_attitude_targets(tmp_path):
             'mode': 'GUIDED_NOGPS', 'attitude_target_enabled': True, 'vision_enabled': False,
             'setpoint_fallback_mode': 'STABILIZE'})
         try:
-            arm = g.start('quad_mavlink_bridge', 'arm', '--timeout', '90', params={
+            arm = g.start('quad_mavlink_bridge', 'arm', '--timeout', '150', params={
                 'use_sim_time': True})
-            assert wait_exit(arm, 100.0) == 0, 'the autopilot was not armed'
+            assert wait_exit(arm, 160.0) == 0, 'the autopilot was not armed'
             t0 = None
 
             def sim_time():
@@ -81,7 +81,8 @@ def test_ardupilot_flies_quad_sim_on_attitude_targets(tmp_path):
             with truth._cond:
                 first = truth.msgs[0].header.stamp
             t0 = first.sec + first.nanosec * 1e-9
-            assert wait_until(lambda: sim_time() - t0 >= END, 150.0), \
+            # lock step: ArduPilot waits for the sim, which runs at 0.3-1x real time here
+            assert wait_until(lambda: sim_time() - t0 >= END, 400.0), \
                 f'sim reached only {sim_time() - t0:.1f} s'
         finally:
             for p in (bridge, apn):
