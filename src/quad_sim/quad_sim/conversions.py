@@ -10,6 +10,7 @@ from nav_msgs.msg import Odometry
 import numpy as np
 from quad_common.rotations import from_xyzw, to_xyzw
 from quad_interfaces.msg import MotorCommand, RcChannels
+from quad_sim.runner import STATS
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, FluidPressure, Image, Imu, MagneticField
 
@@ -149,14 +150,9 @@ def motor_command_msg(pwm_us, ns, armed=True):
     return m
 
 
-# sim_node's counters, in the order /diagnostics lists them
-SIM_STATS = ('steps', 'frames', 'timeouts', 'command_timeouts', 'vision_timeouts',
-             'last_vision_timeout_ns', 'resent', 'rejected', 'rejected_outside', 'rejected_nan',
-             'rejected_entries', 'rejected_stale', 'rejected_future', 'rejected_other')
-
-
 def diagnostics_msg(node_name, stats, ns, finished=False):
-    """diagnostic_msgs/DiagnosticArray with one status: sim_node's counters as key/values.
+    """diagnostic_msgs/DiagnosticArray with one status: sim_node's counters as key/values
+    (quad_sim.runner.STATS, in that order).
 
     Level WARN once a lockstep answer timed out or a command was rejected, else OK;
     `finished` (the duration was reached) is the key/value 'finished' = 'true'."""
@@ -166,7 +162,7 @@ def diagnostics_msg(node_name, stats, ns, finished=False):
         name=f'{node_name}: simulation', hardware_id='quad_sim',
         message=(f'timeouts={stats["timeouts"]} rejected={stats["rejected"]}'
                  + (' finished' if finished else '')))
-    st.values = [KeyValue(key=k, value=str(int(stats[k]))) for k in SIM_STATS]
+    st.values = [KeyValue(key=k, value=str(int(stats[k]))) for k in STATS]
     st.values.append(KeyValue(key='finished', value='true' if finished else 'false'))
     m = DiagnosticArray(status=[st])
     m.header.stamp = time_from_ns(ns)

@@ -54,7 +54,7 @@ import time
 
 from quad_sim.motors import check_command
 
-# the runner's counters, in the order /diagnostics lists them (quad_sim.conversions.SIM_STATS)
+# the runner's counters, in the order /diagnostics lists them (quad_sim.conversions)
 STATS = ('steps', 'frames', 'timeouts', 'command_timeouts', 'vision_timeouts',
          'last_vision_timeout_ns', 'resent', 'rejected', 'rejected_outside', 'rejected_nan',
          'rejected_entries', 'rejected_stale', 'rejected_future', 'rejected_other')

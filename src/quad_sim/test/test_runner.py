@@ -5,11 +5,10 @@ import time
 
 import numpy as np
 import pytest
-from quad_sim import conversions
 from quad_sim.camera import CameraParams
 from quad_sim.params import load_vehicle
 from quad_sim.runner import (CommandSource, LatestCommand, LockstepCommands, OFF, RunConfig,
-                             SimRunner, STATS)
+                             SimRunner)
 from quad_sim.sim_params import build
 from quad_sim.simulator import SimConfig, Simulator
 
@@ -116,10 +115,6 @@ def wobble(ns, gyro):
 
 
 LOCKSTEP = dict(lockstep=True, wait_command=True, timeout=30.0, resend=0.0)
-
-
-def test_stats_are_the_diagnostics_keys():
-    assert STATS == conversions.SIM_STATS
 
 
 def test_lockstep_applies_each_answer_at_its_sample_like_the_plain_loop():
