@@ -371,15 +371,21 @@ class BridgeNode(Node):
                            ignore_rates, [float(v) for v in q], 0.0, 0.0, 0.0,
                            float(min(1.0, max(0.0, self._thrust[0]))))
 
-    def _request_mode(self, mode):
-        """DO_SET_MODE without waiting for the answer (timer thread); False if unknown."""
+    def _set_mode_args(self, mode):
+        """COMMAND_LONG arguments of DO_SET_MODE to `mode` (a name), None if unknown."""
         mapping = self.link.mode_mapping()
         if mode not in mapping:
+            return None
+        return (mavlink.MAV_CMD_DO_SET_MODE, float(mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED),
+                float(mapping[mode]))
+
+    def _request_mode(self, mode):
+        """DO_SET_MODE without waiting for the answer (timer thread); False if unknown."""
+        args = self._set_mode_args(mode)
+        if args is None:
             self._warn_once(('mode', mode), f'unknown mode {mode!r} for this vehicle')
             return False
-        return bool(self.link.command_long(
-            mavlink.MAV_CMD_DO_SET_MODE, float(mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED),
-            float(mapping[mode])))
+        return bool(self.link.command_long(*args))
 
     def _send_origin(self):
         if self._origin_confirmed or not self.link.state().connected:
@@ -419,15 +425,13 @@ class BridgeNode(Node):
 
     def _srv_set_mode(self, req, resp):
         mode = self.get_parameter('mode').value.upper()
-        mapping = self.link.mode_mapping()
-        if mode not in mapping:
+        args = self._set_mode_args(mode)
+        if args is None:
             resp.success = False
             resp.message = f'unknown mode {mode!r} for this vehicle'
             return resp
         self.get_logger().info(f'mode {mode} requested by service')
-        resp.success, resp.message = self._command(
-            mavlink.MAV_CMD_DO_SET_MODE, float(mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED),
-            float(mapping[mode]))
+        resp.success, resp.message = self._command(*args)
         return resp
 
     def destroy_node(self):
