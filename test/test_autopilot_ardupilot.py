@@ -37,6 +37,7 @@ HOLD = (32.0, 38.0)        # [s sim] level reference held
 STEP_END = (45.0, 50.0)    # [s sim] yaw reference +18 deg (heading mode: 0.2 of 90 deg)
 SHUTDOWN = (51.0, 53.0)    # [s sim] RC channel 6 high
 END = 57.5
+START = 1000.0             # [s] sim_node start_time: the stamp of sim time 0
 
 
 def test_ardupilot_flies_quad_sim_on_attitude_targets(tmp_path):
@@ -57,7 +58,7 @@ def test_ardupilot_flies_quad_sim_on_attitude_targets(tmp_path):
         link = g.collect('/mavlink/status', LinkStatus, qos=latched)
         sim = g.start('quad_sim', 'sim_node', params={
             'time_mode': 'ardupilot', 'rig': 'gimbal', 'camera_enabled': False,
-            'scenario_file': str(scen), 'on_duration': 'hold', 'seed': 3})
+            'scenario_file': str(scen), 'on_duration': 'hold', 'seed': 3, 'start_time': START})
         apn = g.start('quad_attitude', 'autopilot_node', params={
             'use_sim_time': True, 'attitude_source': 'imu'})
         sitl = g.start_cmd(['env', '-C', str(wd), str(SITL), '--model', 'JSON:127.0.0.1',
@@ -71,17 +72,14 @@ def test_ardupilot_flies_quad_sim_on_attitude_targets(tmp_path):
             arm = g.start('quad_mavlink_bridge', 'arm', '--timeout', '150', params={
                 'use_sim_time': True})
             assert wait_exit(arm, 160.0) == 0, 'the autopilot was not armed'
-            t0 = None
+            # Times from the sim's own start, not from the first sample received: the
+            # harness may match /sim/ground_truth a moment after the sim started publishing.
+            t0 = START
 
             def sim_time():
                 m = truth.msgs[-1] if truth.msgs else None
-                return None if m is None else m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
+                return 0.0 if m is None else m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
 
-            assert truth.wait_for(1, timeout=30.0)
-            with truth._cond:
-                first = truth.msgs[0].header.stamp
-            t0 = first.sec + first.nanosec * 1e-9
-            # lock step: ArduPilot waits for the sim, which runs at 0.3-1x real time here
             assert wait_until(lambda: sim_time() - t0 >= END, 400.0), \
                 f'sim reached only {sim_time() - t0:.1f} s'
         finally:
