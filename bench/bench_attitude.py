@@ -175,13 +175,13 @@ def run_dcm(log, params):
     t = log['t']
     dts = np.diff(t, prepend=t[0] - np.median(np.diff(t))).tolist()   # as bench_attitude_real
     n = len(g)
-    out = [None] * n
-    update = dcm.update
-    s = imu_log.initial_state(as_imu_log(log), params)
+    out = np.empty((n, 9))
+    f = dcm.DcmFilter(imu_log.initial_state(as_imu_log(log), params), params)
+    update = f.update
     t0 = time.perf_counter()
     for k in range(n):
-        s = update(s, g[k], a[k], m[k], dts[k], params)
-        out[k] = s.r
+        update(g[k], a[k], m[k], dts[k])
+        out[k] = f.r
     el = time.perf_counter() - t0
     q = np.array([dcm.quat_from_matrix(r) for r in out])
     return q, el

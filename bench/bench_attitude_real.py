@@ -59,11 +59,29 @@ def _dts(log):
     return np.diff(log.t, prepend=log.t[0] - np.median(np.diff(log.t))).tolist()
 
 
-def run_dcm(log, params):
+def _dcm_inputs(log):
     g, a, m = log.gyro.tolist(), log.accel.tolist(), _mag_rows(log)
     m = [None if x is None else x.tolist() for x in m]      # plain floats: numpy scalars are slow
-    dts = _dts(log)
-    n = len(g)
+    return g, a, m, _dts(log), len(g)
+
+
+def run_dcm(log, params):
+    """dcm_node's core as it runs: dcm.DcmFilter (the compiled step in robust mode)."""
+    g, a, m, dts, n = _dcm_inputs(log)
+    out = np.empty((n, 9))
+    f = dcm.DcmFilter(imu_log.initial_state(log, params), params)
+    update = f.update
+    t0 = time.perf_counter()
+    for k in range(n):
+        update(g[k], a[k], m[k], dts[k])
+        out[k] = f.r
+    el = time.perf_counter() - t0
+    return out.reshape(n, 3, 3), el
+
+
+def run_dcm_pure(log, params):
+    """The pure-Python dcm.update (the step without numba): the same figures, slower."""
+    g, a, m, dts, n = _dcm_inputs(log)
     out = [None] * n
     update = dcm.update
     s = imu_log.initial_state(log, params)
@@ -135,6 +153,7 @@ def run_imufusion(log, params):
 
 FILTERS = [
     ('dcm robust (default)', run_dcm, dcm.DcmParams()),
+    ('dcm robust, pure Python', run_dcm_pure, dcm.DcmParams()),
     ('dcm thesis mode', run_dcm, dcm.DcmParams(mode='thesis')),
     ('ahrs.Mahony default', run_mahony, {}),
     ('ahrs.Mahony kP.5 kI.1', run_mahony, {'k_P': 0.5, 'k_I': 0.1}),

@@ -821,6 +821,66 @@ def matrix_from_quat(q) -> np.ndarray:
     return rotations.to_rotation(rotations.normalize(rotations.from_xyzw(q)))
 
 
+def load_kernel():
+    """The compiled robust step (dcm_kernel.step), or None without numba. The first call
+    imports numba and loads (the first time ever: compiles) the kernel, ~1-4 s: a node calls
+    it at start-up, not on its first sample."""
+    from . import dcm_kernel
+    return dcm_kernel.step
+
+
+class DcmFilter:
+    """``update`` with the state held in place: the same estimate, several times faster.
+
+    ``f = DcmFilter(state, params); f.update(gyro, accel, mag, dt)`` per sample (arguments
+    as ``update``'s); ``f.state`` is the DcmState, ``f.r`` the rotation (9 floats, row-major;
+    a live view, copy it to keep it). In robust mode with numba installed each update is one
+    call of the compiled ``dcm_kernel.step`` on a flat state array; otherwise (thesis mode,
+    parameters the fast path cannot take, no numba) ``update`` runs.
+    """
+
+    def __init__(self, state: DcmState, params: DcmParams = DcmParams()):
+        self.params = params
+        fast = getattr(params, '_fast', None)
+        self._step = load_kernel() if fast is not None else None
+        if self._step is None:
+            self._state = state
+            return
+        from .dcm_kernel import pack
+        self._k = np.array(fast + (params.kp_startup, params.still_rate), dtype=float)
+        self._s = pack(state)
+
+    @property
+    def compiled(self) -> bool:
+        """True if the updates run the compiled kernel."""
+        return self._step is not None
+
+    def update(self, gyro, accel, mag, dt) -> None:
+        if self._step is None:
+            self._state = update(self._state, gyro, accel, mag, dt, self.params)
+            return
+        gx, gy, gz = gyro
+        ax, ay, az = accel
+        if mag is None:
+            self._step(self._s, self._k, gx, gy, gz, ax, ay, az, 0.0, 0.0, 0.0, False, dt)
+        else:
+            mx, my, mz = mag
+            self._step(self._s, self._k, gx, gy, gz, ax, ay, az, mx, my, mz, True, dt)
+
+    @property
+    def r(self):
+        return self._s[0:9] if self._step is not None else self._state.r
+
+    @property
+    def state(self) -> DcmState:
+        if self._step is None:
+            return self._state
+        v = self._s.tolist()        # dcm_kernel's layout
+        return DcmState(tuple(v[0:9]), tuple(v[9:12]), tuple(v[12:15]), tuple(v[15:18]), v[18],
+                        v[19], v[20], v[21], tuple(v[22:25]) if v[25] else None,
+                        tuple(v[26:39]), int(v[39]), tuple(v[40:43]), tuple(v[43:46]))
+
+
 def run(gyro: np.ndarray, accel: np.ndarray, mag: Optional[np.ndarray], dt,
         params: DcmParams = DcmParams(), state: Optional[DcmState] = None):
     """Run the filter over N samples; returns (N x 3 x 3 rotations, N x 3 bias, last state).
@@ -835,10 +895,13 @@ def run(gyro: np.ndarray, accel: np.ndarray, mag: Optional[np.ndarray], dt,
     m_l = np.asarray(mag, dtype=float).tolist() if mag is not None else [None] * n
     if state is None:
         state = initial_state(a_l[0], m_l[0], params)
-    rs = np.empty((n, 9))
-    bias = np.empty((n, 3))
+    rs = np.empty((n, 12))
+    f = DcmFilter(state, params)
+    live = f._s[0:12] if f.compiled else None      # R and omega_I
     for k in range(n):
-        state = update(state, g_l[k], a_l[k], m_l[k], float(dts[k]), params)
-        rs[k] = state.r
-        bias[k] = state.omega_i
-    return rs.reshape(n, 3, 3), -bias, state
+        f.update(g_l[k], a_l[k], m_l[k], float(dts[k]))
+        if live is not None:
+            rs[k] = live
+        else:
+            rs[k, :9], rs[k, 9:] = f.state.r, f.state.omega_i
+    return rs[:, :9].reshape(n, 3, 3), -rs[:, 9:], f.state

@@ -45,13 +45,15 @@ class EstimatorConfig:
 
 
 class DcmEstimator:
-    """dcm.update driven by stamped samples, with start-up, resets, gaps (see module doc)."""
+    """dcm.DcmFilter driven by stamped samples, with start-up, resets, gaps (see module doc)."""
 
     def __init__(self, config: EstimatorConfig = EstimatorConfig()):
         self.cfg = config
         self.limits = dict(gyro_limit=config.gyro_limit, accel_limit=config.accel_limit,
                            mag_limit=config.mag_limit)
         self.state = None           # dcm.DcmState once initialised
+        self._filter = None         # dcm.DcmFilter from the initial state on
+        dcm.load_kernel()
         self.last_t = None          # stamp of the last sample used [s]
         self.first_t = None         # stamp of the first start-up sample [s]
         self._init_last = None      # stamp of the newest start-up sample [s]
@@ -114,7 +116,8 @@ class DcmEstimator:
                                           'estimate resumes'))
             return self.state
         mag = mag_sample[1] if mag_sample else None
-        self.state = dcm.update(self.state, gyro, accel, mag, dt, self.cfg.params)
+        self._filter.update(gyro, accel, mag, dt)
+        self.state = self._filter.state
         return self.state
 
     def _initialise(self, t, accel, mag_sample):
@@ -143,6 +146,7 @@ class DcmEstimator:
         mag = [sum(c) / len(mags) for c in zip(*mags)] if mags else None
         try:
             self.state = dcm.initial_state(acc, mag if p.use_mag else None, p)
+            self._filter = dcm.DcmFilter(self.state, p)
         except ValueError as exc:
             self._events.append(Event('warning', f'cannot initialise from /imu/data_raw: {exc}',
                                       'imu:init'))

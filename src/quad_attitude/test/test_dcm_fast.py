@@ -1,4 +1,5 @@
-"""dcm.update's fast per-sample paths against the readable reference implementations.
+"""dcm.update's fast per-sample paths and DcmFilter's compiled step (dcm_kernel) against
+the readable reference implementations.
 
 Robust mode: ``update`` vs ``_update_robust`` agree to rounding (1e-12) on every sample, over
 logs built to reach every branch (start-up closed by motion and by time, free fall, a zero
@@ -92,13 +93,27 @@ def _differences(a, b):
     return d, a.still_n == b.still_n and (a.gyro_lp is None) == (b.gyro_lp is None)
 
 
-def _compare(log, params, start=None):
+class _Update:
+    """dcm.update behind DcmFilter's interface."""
+
+    def __init__(self, state, params):
+        self.state, self.params = state, params
+
+    def update(self, g, a, m, dt):
+        self.state = dcm.update(self.state, g, a, m, dt, self.params)
+
+
+def _compare(log, params, start=None, runner=_Update):
+    """Largest difference of `runner` (the pure fast path, or dcm.DcmFilter) from the
+    reference over `log`, and the branches the log reached."""
     gyro, accel, mag, dts = log
-    fast = ref = start or dcm.initial_state(accel[0], mag[0], params)
+    ref = start or dcm.initial_state(accel[0], mag[0], params)
+    f = runner(ref, params)
     worst, seen = 0.0, set()
     for g, a, m, dt in zip(gyro, accel, mag, dts):
         open_ = ref.still_n == 0
-        fast = dcm.update(fast, g, a, m, dt, params)
+        f.update(g, a, m, dt)
+        fast = f.state
         ref = dcm._update_robust(ref, g, a, m, dt, params)
         d, same = _differences(fast, ref)
         assert same, (fast, ref)
@@ -127,12 +142,54 @@ def test_robust_fast_path_equals_reference(kind, variant):
         assert 'misalignment clamped' in seen
 
 
-def test_robust_fast_path_from_a_given_state():
+@pytest.mark.parametrize('kind', sorted(LOGS))
+@pytest.mark.parametrize('variant', VARIANTS, ids=lambda v: ','.join(v) or 'default')
+def test_compiled_step_equals_reference(kind, variant):
+    """DcmFilter's compiled step (dcm_kernel) on the logs and variants of the fast path."""
+    p = dcm.DcmParams(**variant)
+    assert dcm.DcmFilter(dcm.initial_state((0, 0, 9.8)), p).compiled
+    worst, _ = _compare(LOGS[kind], p, runner=dcm.DcmFilter)
+    assert worst < TOL, worst
+
+
+@pytest.mark.parametrize('runner', [_Update, dcm.DcmFilter], ids=['fast', 'compiled'])
+def test_robust_fast_path_from_a_given_state(runner):
     """A state with omega_I beyond the limit and a wrong attitude (state_from_matrix)."""
     p = dcm.DcmParams()
     st = dcm.state_from_matrix(dcm.matrix_from_euler(0.4, -0.3, 1.0), omega_i=(0.5, -0.5, 0.1))
-    worst, _ = _compare(LOGS['stand'], p, start=st)
+    worst, _ = _compare(LOGS['stand'], p, start=st, runner=runner)
     assert worst < TOL, worst
+
+
+def test_filter_mid_run_state_round_trip():
+    """A DcmFilter started from another's state mid start-up (gyro_lp, the block sums set)
+    continues exactly as the first."""
+    p = dcm.DcmParams()
+    gyro, accel, mag, dts = LOGS['stand']
+    a = dcm.DcmFilter(dcm.initial_state(accel[0], mag[0], p), p)
+    for k in range(100):
+        a.update(gyro[k], accel[k], mag[k], dts[k])
+    assert a.state.still_n == 0 and a.state.gyro_lp is not None
+    b = dcm.DcmFilter(a.state, p)
+    for k in range(100, 800):
+        a.update(gyro[k], accel[k], mag[k], dts[k])
+        b.update(gyro[k], accel[k], mag[k], dts[k])
+    assert a.state == b.state and np.array_equal(a.r, b.r)
+
+
+def test_filter_without_the_kernel_runs_update(monkeypatch):
+    """Thesis mode, parameters the fast path cannot take, or no numba: DcmFilter is update."""
+    gyro, accel, mag, dts = LOGS['flight']
+    monkeypatch.setattr(dcm, 'load_kernel', lambda: None)       # as without numba
+    cases = [dcm.DcmParams(), dcm.DcmParams(mode='thesis'), dcm.DcmParams(trust_tau=0.0)]
+    for p in cases:
+        f = dcm.DcmFilter(dcm.initial_state(accel[0], mag[0], p), p)
+        s = f.state
+        assert not f.compiled
+        for k in range(300):
+            f.update(gyro[k], accel[k], mag[k], dts[k])
+            s = dcm.update(s, gyro[k], accel[k], mag[k], dts[k], p)
+        assert f.state == s and f.r == s.r
 
 
 @pytest.mark.parametrize('kind', sorted(LOGS))
@@ -175,12 +232,15 @@ def test_fast_paths_on_the_real_euroc_flight():
         p = dcm.DcmParams(use_mag=False, mode=mode)
         ref_update = dcm._update_thesis if mode == 'thesis' else dcm._update_robust
         fast = ref = dcm.initial_state(log.accel[:50].mean(axis=0), None, p)
+        f = dcm.DcmFilter(ref, p)
+        assert f.compiled == (mode == 'robust')
         worst = 0.0
         for g, a, dt in zip(gyro, accel, dts):
             fast = dcm.update(fast, g, a, None, dt, p)
+            f.update(g, a, None, dt)
             ref = ref_update(ref, g, a, None, dt, p)
             if mode == 'thesis':
-                assert fast == ref
+                assert fast == ref == f.state
             else:
-                worst = max(worst, _differences(fast, ref)[0])
+                worst = max(worst, _differences(fast, ref)[0], _differences(f.state, ref)[0])
         assert worst < TOL, worst
