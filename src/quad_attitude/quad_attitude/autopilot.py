@@ -134,7 +134,7 @@ class AutopilotLoop:
     setpoint_fallback_mode)."""
 
     def __init__(self, sup_config, params, config=AutopilotConfig()):
-        self.sup = Supervisor(sup_config)
+        self.sup = Supervisor(sup_config, clock_topic='/mavlink/attitude')
         self.params, self.cfg = params, config
         self.history = AttitudeHistory()
         self.correction = VisionCorrection(config)

@@ -120,10 +120,13 @@ def rc_problem(channels):
 class Supervisor:
     """Source selection, vision plausibility, RC failsafe and disarm (see the module doc)."""
 
-    def __init__(self, config: SupervisorConfig = SupervisorConfig()):
+    def __init__(self, config: SupervisorConfig = SupervisorConfig(),
+                 clock_topic: str = '/imu/data_raw'):
+        """`clock_topic`: the topic whose samples step the supervisor (its log messages)."""
         if config.source not in SOURCES:
             raise ValueError(f'source {config.source!r} must be one of {", ".join(SOURCES)}')
         self.cfg = config
+        self.clock_topic = clock_topic
         self.max_disagree = math.radians(config.vision_max_disagreement_deg)
         self.sustained = math.radians(config.vision_sustained_disagreement_deg)
         self.last_t = None               # newest sample stamp [s]
@@ -191,12 +194,12 @@ class Supervisor:
         c = self.cfg
         dt = 0.0 if self.last_t is None else t - self.last_t
         if dt < 0.0:
-            self._log('warning', f'/imu/data_raw: stamp step {dt:.3f} s outside '
+            self._log('warning', f'{self.clock_topic}: stamp step {dt:.3f} s outside '
                       f'(0, {c.max_dt}] s; integrators not advanced', 'raw:dt')
             dt = 0.0
         elif dt > c.max_dt:
             if self.gaps.due(t, dt):
-                self._log('warning', f'/imu/data_raw: gap of {dt:.3f} s outside '
+                self._log('warning', f'{self.clock_topic}: gap of {dt:.3f} s outside '
                           f'(0, {c.max_dt}] s; integrators not advanced')
             dt = 0.0
         if self.last_t is None or t > self.last_t:

@@ -128,3 +128,13 @@ def test_loop_imu_source_and_on_vision_loss_imu():
     assert ch5_low.decision.source_active == 0 and math.degrees(pitch) == pytest.approx(4.0)
     off = _fly(_loop(), 0.0, 0.5, [1500, 1500, 1000, 1500, 1900, 1000], bias)[-1]
     assert off.thrust == 0.0          # throttle at the bottom: the motors stay stopped
+
+
+def test_loop_gap_names_the_autopilot_attitude_topic():
+    """The loop is stepped by /mavlink/attitude: a gap in it is reported under that name."""
+    loop = _loop()
+    _fly(loop, 0.0, 0.5, RC_VISION)
+    steps = _fly(loop, 2.0, 2.1, RC_VISION)          # 1.5 s without an autopilot attitude
+    texts = [e.text for s in steps for e in s.events]
+    assert any(t.startswith('/mavlink/attitude: gap of 1.5') for t in texts), texts
+    assert not any('/imu/data_raw' in t for t in texts)
