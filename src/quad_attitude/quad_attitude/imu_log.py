@@ -28,6 +28,9 @@ Importers:
   optionally ``/imu/mag`` (held to the IMU stamps) and ``/sim/ground_truth``
   (nav_msgs/Odometry) or ``/ground_truth`` (Odometry or PoseStamped) as truth.
 * ``read(path)``: by extension / layout.
+* ``from_ned_frd(...)``: arrays of a NED-world / FRD-body source (PX4 and ArduPilot logs,
+  aerospace simulators): ``v_flu = B v_frd`` with ``B = diag(1, -1, -1)`` and
+  ``R_enu_flu = A R_ned_frd B`` with ``A`` = [[0, 1, 0], [1, 0, 0], [0, 0, -1]] (ENU from NED).
 
 Scoring convention of the offline comparisons (bench/bench_attitude*.py, one for all logs and
 filters): ``initial_state`` starts from the mean accelerometer and magnetometer of the first
@@ -84,6 +87,23 @@ def quat_to_rot(q):
 def slerp(tq, q, t):
     """Quaternions (x, y, z, w) q at times tq, interpolated (slerp) at times t (clamped)."""
     return rot.many_to_xyzw(rot.slerp_many(tq, rot.many_from_xyzw(q), t))
+
+
+ENU_FROM_NED = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+FLU_FROM_FRD = np.diag([1.0, -1.0, -1.0])
+
+
+def from_ned_frd(name, t, gyro, accel, mag=None, r_ned_frd=None) -> ImuLog:
+    """An ImuLog from FRD-body samples and NED-world truth: gyro [rad/s], accel the specific
+    force [m/s^2] (level and still: (0, 0, -9.81) in FRD), mag [any unit], r_ned_frd N x 3 x 3
+    rotations body -> world (``v_ned = R v_frd``)."""
+    b = FLU_FROM_FRD
+    q = None
+    if r_ned_frd is not None:
+        q = _rot_to_quat(ENU_FROM_NED @ np.asarray(r_ned_frd, dtype=float) @ b)
+    return ImuLog(name, np.asarray(t, dtype=float), np.asarray(gyro, dtype=float) @ b,
+                  np.asarray(accel, dtype=float) @ b,
+                  None if mag is None else np.asarray(mag, dtype=float) @ b, q)
 
 
 def read_euroc(folder, name=None) -> ImuLog:

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from quad_attitude import dcm, imu_log
+from quad_common import rotations as rot
 
 EUROC = pathlib.Path(__file__).resolve().parents[3] / '..' / 'shared' / 'data' / \
     'euroc_v101_micro'
@@ -93,3 +94,20 @@ def test_euroc_import_frames():
     c = a0 @ up / np.linalg.norm(a0) / np.linalg.norm(up)
     assert np.degrees(np.arccos(min(1.0, c))) < 1.0
     assert a0[2] > 8.5
+
+
+def test_from_ned_frd_frames():
+    """A body heading 30 deg east of north, 10 deg nose up, 5 deg right wing down (NED/FRD,
+    aerospace ZYX): in ENU/FLU yaw 60 deg (from east), pitch -10 deg (FLU: nose down is +),
+    roll 5 deg; its still accelerometer is the world up, its magnetometer points north."""
+    g, bh, bz = 9.81, 2.0e-5, 4.0e-5
+    r = rot.euler_to_rotation(*np.radians([5.0, 10.0, 30.0]))      # NED <- FRD, ZYX
+    f_frd = r.T @ [0.0, 0.0, -g]                 # specific force: minus gravity (NED +z)
+    m_frd = r.T @ [bh, 0.0, bz]                  # north and down
+    yaw_rate_frd = [0.0, 0.0, 0.5]               # about down: turning right (clockwise)
+    log = imu_log.from_ned_frd('t', [0.0], [yaw_rate_frd], [f_frd], [m_frd], [r])
+    r_enu = imu_log.quat_to_rot(log.q_true)[0]
+    assert np.allclose(np.degrees(rot.rotation_to_euler(r_enu)), [5.0, -10.0, 60.0])
+    assert np.allclose(log.accel[0], r_enu.T @ [0.0, 0.0, g])       # up in body
+    assert np.allclose(log.mag[0], r_enu.T @ [0.0, bh, -bz])         # north (+y), down (-z)
+    assert np.allclose(log.gyro[0], [0.0, 0.0, -0.5])                # FLU: clockwise is -z
