@@ -8,6 +8,8 @@ Logs (quad_attitude.imu_log format, FLU body / ENU world):
   ``R_FLU_IMU = [[0, 0, 1], [0, -1, 0], [1, 0, 0]]`` (imu_log.read_euroc);
 * rig / rigc / free: quad_sim's stand (gimbal, hand-moved; rigc = calibrated accelerometer)
   and free-flight logs of bench_attitude.py (seeds 0..2, 60 s, with magnetometer);
+* gen: stand logs of an independent generator, ahrs.Sensors (NED/FRD, with magnetometer;
+  seeds 0..2, 60 s; generator_logs), converted by imu_log.from_ned_frd;
 * any file given with ``--log PATH`` (EuRoC folder, rosbag2 with /imu/data_raw, .npz, .csv).
 
 Start and scores: the convention of quad_attitude.imu_log, shared with bench_attitude.py (so
@@ -241,10 +243,39 @@ def sim_logs(seeds, duration):
     return logs
 
 
+def generator_logs(seeds, duration, rate=200.0):
+    """Stand logs from an independent generator, ahrs.Sensors (NED world, FRD body, field in
+    nT): 3 s still, then roll 20 deg at 0.13 Hz, pitch 15 deg at 0.17 Hz, yaw 30 +- 60 deg at
+    0.05 Hz; its noise model (gyro 0.3 deg/s given, accelerometer |g| 1 %, field 0.5 %) and
+    its own gyro bias (~1e-5 rad/s here); its field without declination (the truth heading
+    is geographic; no filter here takes a declination). ahrs.Sensors' accelerometer is the
+    gravity vector, body (level: +9.8 down): the specific force is its negative.
+    imu_log.from_ned_frd converts (its frames: test_imu_log.py)."""
+    from ahrs import QuaternionArray, Sensors
+    from ahrs.utils import sensors as ahrs_sensors
+    n = int(duration * rate)
+    t = np.arange(n) / rate
+    s = np.clip((t - 3.0) / 2.0, 0.0, 1.0)
+    rpy = np.radians(np.stack([20.0 * s * np.sin(2 * np.pi * 0.13 * t),
+                               15.0 * s * np.sin(2 * np.pi * 0.17 * t + 1.0),
+                               30.0 + 60.0 * s * np.sin(2 * np.pi * 0.05 * t)], axis=1))
+    b = ahrs_sensors.REFERENCE_MAGNETIC_VECTOR
+    field = np.array([math.hypot(b[0], b[1]), 0.0, b[2]])
+    logs = []
+    for seed in seeds:
+        gen = Sensors(quaternions=QuaternionArray(rpy=rpy), freq=rate, gyr_noise=0.3,
+                      reference_magnetic_vector=field, rng=np.random.default_rng(seed))
+        logs.append(imu_log.from_ned_frd(f'ahrs_stand{seed}', t, gen.gyroscopes,
+                                         -gen.accelerometers, gen.magnetometers * 1e-9,
+                                         gen.rotations))
+    return logs
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     ap.add_argument('--log', action='append', default=[], help='extra log file / folder')
-    ap.add_argument('--no-sim', action='store_true', help='skip the quad_sim logs')
+    ap.add_argument('--no-sim', action='store_true',
+                    help='skip the quad_sim and generator logs')
     ap.add_argument('--seeds', type=int, default=3)
     ap.add_argument('--duration', type=float, default=60.0)
     args = ap.parse_args()
@@ -259,6 +290,7 @@ def main():
         groups[lg.name] = [lg]
     if not args.no_sim:
         groups.update(sim_logs(list(range(args.seeds)), args.duration))
+        groups['gen'] = generator_logs(list(range(args.seeds)), args.duration)
     results = {}
     for gname, logs in groups.items():
         for fname, fn, params in FILTERS:
