@@ -30,6 +30,13 @@
         <type>UDPv4</type>
         <maxMessageSize>1400</maxMessageSize>
         <maxInitialPeersRange>16</maxInitialPeersRange>
+        <!-- 4 MiB socket buffers: with the 208 KiB default the ground's receive buffer
+             overflows in bursts (a loaded machine, a frame's datagrams) and reliable samples
+             wait for repair or are lost to a recorder. The kernel caps them at
+             net.core.rmem_max / wmem_max: raise those on both hosts
+             (sysctl -w net.core.rmem_max=4194304 net.core.wmem_max=4194304). -->
+        <sendBufferSize>4194304</sendBufferSize>
+        <receiveBufferSize>4194304</receiveBufferSize>
       </transport_descriptor>
     </transport_descriptors>
     <participant profile_name="quad_two_hosts" is_default_profile="true">

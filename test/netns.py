@@ -175,6 +175,13 @@ class HostPair:
                         'tx_packets': int(f[9])}
         raise KeyError(dev)
 
+    def udp_stats(self, side):
+        """{'InDatagrams', 'RcvbufErrors', 'InErrors', ...} of `side`'s UDP (/proc/net/snmp):
+        RcvbufErrors counts datagrams dropped because a socket's receive buffer was full."""
+        lines = [ln.split() for ln in pathlib.Path(f'/proc/{self.anchor[side].pid}/net/snmp')
+                 .read_text().splitlines() if ln.startswith('Udp:')]
+        return {k: int(v) for k, v in zip(lines[0][1:], lines[1][1:])}
+
     def netem(self, side, *args):
         """tc netem on `side`'s veth end (e.g. 'loss', '5%'); False without `tc`."""
         if shutil.which('tc') is None:

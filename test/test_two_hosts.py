@@ -5,15 +5,19 @@ the ground namespace (10.77.0.2) runs a subscriber (netns.py's probe). Discovery
 link with scripts/fastdds_peers.xml, ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET and
 ROS_STATIC_PEERS=<the other address> (README, "Vehicle + ground station (two hosts)").
 A second probe in the vehicle namespace is the reference: what it received (over shared
-memory) must have crossed the link too, for the reliable topics.
+memory) must have crossed the link too, for the reliable topics. The last test runs the
+launch-free scripts a user runs on each host: scripts/vehicle.sh and scripts/ground.sh.
 
 Run (as root, in a private network namespace):
     unshare -n bash -c 'ip link set lo up; .venv/bin/python -m pytest -s test/test_two_hosts.py'
 """
+import json
+import re
 import statistics
 
 import netns
 import pytest
+from quad_sim.bag.info import summary
 
 REASON = netns.missing_requirements()
 pytestmark = pytest.mark.skipif(bool(REASON), reason=f'two-host test skipped: {REASON}')
@@ -153,3 +157,47 @@ def test_realtime_latency_across_link(tmp_path, domain):
         # generous: a loaded 2-core machine; a working link is a few ms
         assert statistics.median(link) < 100.0, lines[-1]
     print('\nrealtime latency across the veth link:\n' + '\n'.join(lines))
+
+
+def test_vehicle_and_ground_scripts(tmp_path, domain):
+    """scripts/vehicle.sh (vision_hold's nodes + sim, lockstep, --compress --debug-view) in the
+    vehicle namespace and scripts/ground.sh (bag_record --images compressed, live_view,
+    then evaluate) in the ground one: the vehicle waits for the ground's recorder, the flight
+    runs, the ground's bag holds the estimates, the status and JPEG frames, evaluate reports
+    the flight, and the ground's live view received the vehicle's topics."""
+    duration = 4.0
+    with netns.HostPair(tmp_path / 'logs') as hosts:
+        env = {side: netns.ros_env(domain, tmp_path / 'logs', PROFILE, peer=hosts.addr[other])
+               for side, other in (('vehicle', 'ground'), ('ground', 'vehicle'))}
+        scripts = netns.ROOT / 'scripts'
+        ground = hosts.start('ground', 'ground.sh', [
+            scripts / 'ground.sh', 'vision_hold', '--peer', hosts.addr['vehicle'], '--out',
+            tmp_path / 'ground', '--images', 'compressed', '--live-view', '0'], env['ground'])
+        vehicle = hosts.start('vehicle', 'vehicle.sh', [
+            scripts / 'vehicle.sh', 'vision_hold', '--peer', hosts.addr['ground'], '--out',
+            tmp_path / 'vehicle', '--compress', '--debug-view', '--duration', str(duration)],
+            env['vehicle'])
+        assert netns.wait_until(lambda: vehicle.poll() is not None, 600.0), vehicle.tail()
+        assert vehicle.poll() == 0, vehicle.tail()
+        log = vehicle.log.read_text()
+        assert 'starting anyway' not in log, log        # the recorder was seen in time
+        assert hosts.stop(ground, timeout=300.0) == 0, ground.tail()
+        assert not hosts.failures, '\n---\n'.join(hosts.failures)
+    report = tmp_path / 'ground' / 'report.json'
+    assert report.exists(), ground.tail()
+    rep = json.loads(report.read_text())['experiments']['vision_hold']
+    assert {'vslam', 'dcm'} <= set(rep['estimators'])
+    assert abs(rep['duration_s'] - duration) < 0.1, rep['duration_s']
+    counts = {t['topic']: t['count'] for t in
+              summary(str(tmp_path / 'ground' / 'vision_hold' / 'bag'), verify=False)['topics']}
+    for topic in ('/vslam/pose', '/vslam/status', '/controller/status', '/imu/data',
+                  '/sim/ground_truth', '/camera/image_raw/compressed'):
+        assert counts.get(topic, 0) > 0, (topic, counts)
+    assert '/camera/image_raw' not in counts, counts     # raw frames did not cross
+    lv = (tmp_path / 'ground' / 'vision_hold' / 'logs' / 'live_view.log').read_text()
+    assert re.search(r'ws://0\.0\.0\.0:\d+', lv), lv
+    for topic in ('/vslam/pose', '/camera/image_raw/compressed',
+                  '/vslam/debug_image/compressed'):
+        m = re.search(rf'^\s+{re.escape(topic)} \([^)]*\)\s+(\d+)\s*$', lv, re.M)
+        assert m and int(m.group(1)) > 0, (topic, lv[-1500:])
+    print(f'\nground bag of a {duration:.0f} s split vision_hold: {counts}')
