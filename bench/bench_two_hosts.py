@@ -43,6 +43,7 @@ it), --profile XML flies with another Fast DDS profile (QUAD_PEERS_PROFILE of th
 --json FILE keeps the results.
 """
 import argparse
+import contextlib
 import json
 import os
 import pathlib
@@ -69,17 +70,6 @@ PROBE_VEHICLE = ['/imu/data_raw:sensor_msgs/msg/Imu:sensor',
 def pct(values, q):
     v = sorted(values)
     return v[min(len(v) - 1, int(round(q * (len(v) - 1))))] if v else float('nan')
-
-
-def has_image_compress():
-    try:
-        r = subprocess.run([netns.ROS2RUN, 'quad_vslam', 'image_compress', '--help'],
-                           capture_output=True, timeout=1, text=True)
-        return 'no executable' not in r.stderr and 'not found' not in r.stderr
-    except subprocess.TimeoutExpired:
-        return True            # it started (a node): the executable exists
-    except OSError:
-        return False
 
 
 def run_row(row, duration, domain, work, loss):
@@ -443,6 +433,21 @@ def main_flight(args, domain, work):
     return 0 if print_flight(args.flight, args, one, split) else 1
 
 
+@contextlib.contextmanager
+def _workspace(keep):
+    """(a DDS domain of our own, a work folder) for the runs; the folder goes unless `keep`."""
+    domain, lock = netns.allocate_domain()
+    work = pathlib.Path(tempfile.mkdtemp(prefix='bench_two_hosts_'))
+    try:
+        yield domain, work
+    finally:
+        lock.close()
+        if not keep:
+            shutil.rmtree(work, ignore_errors=True)
+        else:
+            print(f'logs and bags in {work}')
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--duration', type=float, default=None,
@@ -465,35 +470,13 @@ def main():
     if why:
         raise SystemExit(f'bench_two_hosts: {why}')
     if args.flight:
-        domain, lock = netns.allocate_domain()
-        work = pathlib.Path(tempfile.mkdtemp(prefix='bench_two_hosts_'))
-        try:
+        with _workspace(args.keep) as (domain, work):
             return main_flight(args, domain, work)
-        finally:
-            lock.close()
-            if not args.keep:
-                shutil.rmtree(work, ignore_errors=True)
-            else:
-                print(f'logs and bags in {work}')
     if args.duration is None:
         args.duration = 10.0
     rows = (args.rows or 'estimates,raw,compressed').split(',')
-    if 'compressed' in rows and not has_image_compress():
-        # TODO: the "compressed" row needs quad_vslam's image_compress executable
-        print('no `quad_vslam image_compress` here: skipping the "compressed" row')
-        rows.remove('compressed')
-    domain, lock = netns.allocate_domain()
-    work = pathlib.Path(tempfile.mkdtemp(prefix='bench_two_hosts_'))
-    results = []
-    try:
-        for row in rows:
-            results.append(run_row(row, args.duration, domain, work, args.loss))
-    finally:
-        lock.close()
-        if not args.keep:
-            shutil.rmtree(work, ignore_errors=True)
-        else:
-            print(f'logs and bags in {work}')
+    with _workspace(args.keep) as (domain, work):
+        results = [run_row(row, args.duration, domain, work, args.loss) for row in rows]
     print(f'\ntwo hosts over veth, realtime, {args.duration:.0f} s per row, netem loss '
           f'{args.loss:g}%, {os.cpu_count()} CPUs')
     print(f'{"row":11s} {"link tx kB/s":>12s} {"rx kB/s":>8s} | {"topic":11s} {"recv":>11s}'

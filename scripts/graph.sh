@@ -9,6 +9,8 @@
 #   start_graph [VSLAM_PARAMS_FILE]   start the nodes of NODES; OUTPUTS: their output topics
 #   run_sim LABEL                     run sim_node to its end, stop the graph; non-zero if
 #                                     the sim failed (warns when lockstep answers timed out)
+#   link_env PEER                     the DDS settings of one graph across two hosts
+#                                     (vehicle.sh, ground.sh; after env.sh)
 graph_setup() {
   local name="$1" recorders="$2" realtime="$3" duration="$4" seed="$5" node subs
   PARAMS="$ROOT/experiments/$name.yaml"
@@ -92,4 +94,13 @@ run_sim() {
         "depended on the machine's load" >&2
     fi
   fi
+}
+
+link_env() {
+  # the domain: QUAD_DOMAIN_ID, else ROS_DOMAIN_ID (env.sh: 42) - the same on both hosts
+  export ROS_DOMAIN_ID="${QUAD_DOMAIN_ID:-$ROS_DOMAIN_ID}"
+  export ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET
+  export ROS_STATIC_PEERS="$1"
+  export FASTRTPS_DEFAULT_PROFILES_FILE="${QUAD_PEERS_PROFILE:-$ROOT/scripts/fastdds_peers.xml}"
+  export ROS_LOG_DIR="$RUN/logs/ros"
 }

@@ -48,17 +48,15 @@ OUT="$(cd "$OUT" && pwd)"
 RUN="$OUT/$NAME"
 rm -rf "$RUN"; mkdir -p "$RUN/logs"
 
-DOMAIN="${QUAD_DOMAIN_ID:-${ROS_DOMAIN_ID:-42}}"
 # shellcheck source=/dev/null
 source "$ROOT/scripts/env.sh"
-export ROS_DOMAIN_ID="$DOMAIN"
-export ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET
-export ROS_STATIC_PEERS="$PEER"
-export FASTRTPS_DEFAULT_PROFILES_FILE="${QUAD_PEERS_PROFILE:-$ROOT/scripts/fastdds_peers.xml}"
-export ROS_LOG_DIR="$RUN/logs/ros"
-
 # shellcheck source=procs.sh
 source "$ROOT/scripts/procs.sh"
+# shellcheck source=graph.sh
+source "$ROOT/scripts/graph.sh"
+link_env "$PEER"      # the graph spans both hosts (README, "Vehicle + ground station")
+DOMAIN="$ROS_DOMAIN_ID"
+
 trap cleanup EXIT
 STOP=0
 trap 'STOP=1' INT TERM      # end the recording, then evaluate
