@@ -60,8 +60,11 @@ grep -q 'subscribed /vslam/pose ' "$RUN/logs/bag_record.log" \
   || echo "replay: warning: bag_record has not subscribed /vslam/pose after 30 s" >&2
 sleep 1.0
 echo "replay: playing $BAG at rate $RATE"
+# --wait-for-subscribers: every replayed topic's publisher has matched a subscriber (the
+# recorder, which subscribes a topic only once it sees its publisher; dcm_node; vslam_node)
+# before the first message: a sample published before the match is lost to its reader.
 "$ROOT/scripts/ros2run" quad_sim bag_play "$BAG" --rate "$RATE" --clock --delay 1.0 \
-  --lockstep /camera/image_raw:/vslam/status --exclude /clock /imu/data /vslam/pose /vslam/pose_cov /vslam/status /vslam/map \
+  --wait-for-subscribers --lockstep /camera/image_raw:/vslam/status --exclude /clock /imu/data /vslam/pose /vslam/pose_cov /vslam/status /vslam/map \
   /vslam/debug_image /rosout /parameter_events
 sleep 1.0
 cleanup
