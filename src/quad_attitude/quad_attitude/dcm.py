@@ -846,9 +846,10 @@ class DcmFilter:
         if self._step is None:
             self._state = state
             return
-        from .dcm_kernel import pack
+        from . import dcm_kernel
+        self._fields = dcm_kernel.fields
         self._k = np.array(fast + (params.kp_startup, params.still_rate), dtype=float)
-        self._s = pack(state)
+        self._s = dcm_kernel.pack(state)
 
     @property
     def compiled(self) -> bool:
@@ -875,10 +876,7 @@ class DcmFilter:
     def state(self) -> DcmState:
         if self._step is None:
             return self._state
-        v = self._s.tolist()        # dcm_kernel's layout
-        return DcmState(tuple(v[0:9]), tuple(v[9:12]), tuple(v[12:15]), tuple(v[15:18]), v[18],
-                        v[19], v[20], v[21], tuple(v[22:25]) if v[25] else None,
-                        tuple(v[26:39]), int(v[39]), tuple(v[40:43]), tuple(v[43:46]))
+        return _new(DcmState, self._fields(self._s))
 
 
 def run(gyro: np.ndarray, accel: np.ndarray, mag: Optional[np.ndarray], dt,
@@ -903,5 +901,6 @@ def run(gyro: np.ndarray, accel: np.ndarray, mag: Optional[np.ndarray], dt,
         if live is not None:
             rs[k] = live
         else:
-            rs[k, :9], rs[k, 9:] = f.state.r, f.state.omega_i
+            st = f.state
+            rs[k, :9], rs[k, 9:] = st.r, st.omega_i
     return rs[:, :9].reshape(n, 3, 3), -rs[:, 9:], f.state

@@ -31,7 +31,7 @@ STILL_BLOCK = 0.25      # = dcm.STILL_BLOCK [s]
 
 
 def pack(state) -> np.ndarray:
-    """The flat array of a dcm.DcmState (DcmFilter.state unpacks it)."""
+    """The flat array of a dcm.DcmState (fields unpacks it)."""
     s = np.zeros(SIZE)
     s[R:W + 1] = state.r + state.omega_i + state.accel_f + state.omega + (state.accel_weight,)
     s[T:ERR + 1] = state.t, state.vib, state.err
@@ -41,6 +41,15 @@ def pack(state) -> np.ndarray:
     s[STILL_N] = state.still_n
     s[ALIGN:SIZE] = state.align + state.err_mean
     return s
+
+
+def fields(s):
+    """The dcm.DcmState fields of a flat array, in DcmState's order (pack's inverse)."""
+    v = s.tolist()
+    return (tuple(v[R:OI]), tuple(v[OI:ACC]), tuple(v[ACC:OMEGA]), tuple(v[OMEGA:W]), v[W],
+            v[T], v[VIB], v[ERR], tuple(v[GLP:GLP_SET]) if v[GLP_SET] else None,
+            tuple(v[STILL:STILL_N]), int(v[STILL_N]), tuple(v[ALIGN:EMEAN]),
+            tuple(v[EMEAN:SIZE]))
 
 
 def _clamp(v, lo, hi):
