@@ -171,20 +171,10 @@ def _initial_q(log):
 # -- filters (each returns N x 4 quaternions x, y, z, w of base_link in ENU, seconds) -----
 
 def run_dcm(log, params):
-    g, a, m = log['gyro'].tolist(), log['accel'].tolist(), log['mag'].tolist()
-    t = log['t']
-    dts = np.diff(t, prepend=t[0] - np.median(np.diff(t))).tolist()   # as bench_attitude_real
-    n = len(g)
-    out = np.empty((n, 9))
-    f = dcm.DcmFilter(imu_log.initial_state(as_imu_log(log), params), params)
-    update = f.update
-    t0 = time.perf_counter()
-    for k in range(n):
-        update(g[k], a[k], m[k], dts[k])
-        out[k] = f.r
-    el = time.perf_counter() - t0
-    q = np.array([dcm.quat_from_matrix(r) for r in out])
-    return q, el
+    # the loop of bench_attitude_real (which imports this module: imported here)
+    from bench_attitude_real import run_dcm as run_dcm_log
+    r, el = run_dcm_log(as_imu_log(log), params)
+    return np.array([dcm.quat_from_matrix(x) for x in r]), el
 
 
 def run_mahony(log, params):
