@@ -68,6 +68,8 @@ FLY_FROM=32.0   # [s] sim time of the scenario's spin-up (30 s) + 2 s
 
 # shellcheck source=procs.sh
 source "$ROOT/scripts/procs.sh"
+# shellcheck source=graph.sh
+source "$ROOT/scripts/graph.sh"
 trap cleanup EXIT
 trap 'exit 130' INT TERM
 
@@ -78,9 +80,7 @@ start dcm_node quad_attitude dcm_node --ros-args --params-file "$PARAMS"
 start vslam_node quad_vslam vslam_node --ros-args --params-file "$PARAMS" \
   -r /imu/data:=/mavlink/attitude
 start autopilot_node quad_attitude autopilot_node --ros-args --params-file "$PARAMS"
-"$ROOT/scripts/ros2run" quad_sim sim_node --ros-args "${SIM_ARGS[@]}" \
-  > "$RUN/logs/sim_node.log" 2>&1 &
-SIM_PID=$!; PIDS+=($SIM_PID); NAMES+=(sim_node)
+start_sim
 sleep 2.0  # discovery, and sim_node listening for the firmware
 (cd "$RUN/sitl" && exec "$SITL" --model JSON:127.0.0.1 --speedup 1 -I0 \
    --home 41.1,29.0,100,0 -w --defaults "$PARMS") > "$RUN/logs/arducopter.log" 2>&1 &
@@ -88,7 +88,6 @@ PIDS+=($!); NAMES+=(arducopter)
 start bridge_node quad_mavlink_bridge bridge_node --ros-args --params-file \
   "$ROOT/src/quad_mavlink_bridge/config/bridge.yaml" --params-file "$PARAMS"
 echo "experiment ${NAME} --autopilot: running ArduCopter SITL (logs in $RUN/logs)"
-T0=$(date +%s.%N)
 # ArduPilot refuses to arm for ~13-20 s after boot: retry until it accepts.
 if ! "$ROOT/scripts/ros2run" quad_mavlink_bridge arm --timeout 60 --ros-args \
      -p use_sim_time:=true > "$RUN/logs/arm.log" 2>&1; then
@@ -96,19 +95,8 @@ if ! "$ROOT/scripts/ros2run" quad_mavlink_bridge arm --timeout 60 --ros-args \
   tail -5 "$RUN/logs/arm.log" >&2
   exit 1
 fi
-set +e
-wait $SIM_PID
-SIM_RC=$?
-set -e
-T1=$(date +%s.%N)
-sleep 1.0
-cleanup
-if [ $SIM_RC -ne 0 ]; then
-  echo "experiment: sim_node exited with $SIM_RC; see $RUN/logs/sim_node.log" >&2
-  tail -20 "$RUN/logs/sim_node.log" >&2
-  exit 1
-fi
-python -c "print('experiment ${NAME} --autopilot: done in %.1f s wall; bag $RUN/bag' % ($T1 - $T0))"
+wait_sim "experiment ${NAME} --autopilot" || exit 1
+echo "experiment ${NAME} --autopilot: bag $RUN/bag"
 if [ "$EVAL" = 1 ]; then
     # statistics from the spin-up on (the first 30 s are ArduPilot's boot and arming)
   "$ROOT/scripts/ros2run" quad_sim evaluate "$RUN/bag" --name "${NAME}_autopilot" --out "$OUT" \

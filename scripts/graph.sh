@@ -8,7 +8,8 @@
 #       seed, time mode) and CTL_ARGS (the controller's vision_delay, below)
 #   start_graph [VSLAM_PARAMS_FILE]   start the nodes of NODES; OUTPUTS: their output topics
 #   run_sim LABEL                     run sim_node to its end, stop the graph; non-zero if
-#                                     the sim failed (warns when lockstep answers timed out)
+#                                     the sim failed (warns when lockstep answers timed out);
+#                                     = start_sim (SIM_ARGS), then wait_sim LABEL
 #   link_env PEER                     the DDS settings of one graph across two hosts
 #                                     (vehicle.sh, ground.sh; after env.sh)
 graph_setup() {
@@ -65,15 +66,18 @@ start_graph() {
   done
 }
 
-run_sim() {
-  local label="$1" rc t0 t1
-  t0=$(date +%s.%N)
+start_sim() {
+  SIM_T0=$(date +%s.%N)
   "$ROOT/scripts/ros2run" quad_sim sim_node --ros-args "${SIM_ARGS[@]}" \
     > "$RUN/logs/sim_node.log" 2>&1 &
-  local sim_pid=$!
-  PIDS+=($sim_pid); NAMES+=(sim_node)
+  SIM_PID=$!
+  PIDS+=($SIM_PID); NAMES+=(sim_node)
+}
+
+wait_sim() {
+  local label="$1" rc t1
   set +e
-  wait $sim_pid
+  wait "$SIM_PID"
   rc=$?
   set -e
   t1=$(date +%s.%N)
@@ -84,16 +88,21 @@ run_sim() {
     tail -20 "$RUN/logs/sim_node.log" >&2
     return 1
   fi
-  python -c "print('$label: done in %.1f s wall' % ($t1 - $t0))"
+  python -c "print('$label: done in %.1f s wall' % ($t1 - $SIM_T0))"
   # A lockstep run is the same on every machine unless an answer timed out (the machine too
   # busy for lockstep_timeout): then say so, its figures may differ from another run's.
-  if [ "$REALTIME_RUN" = 0 ]; then
+  if [ "${REALTIME_RUN:-}" = 0 ]; then
     if grep -q 'lockstep timeouts=[1-9]' "$RUN/logs/sim_node.log" \
        || grep -q 'no /imu/data within' "$RUN/logs/controller_node.log" 2>/dev/null; then
       echo "$label: warning: lockstep answers timed out (see $RUN/logs); this run" \
         "depended on the machine's load" >&2
     fi
   fi
+}
+
+run_sim() {
+  start_sim
+  wait_sim "$1"
 }
 
 link_env() {
