@@ -8,7 +8,7 @@ magnetometer sample chosen by stamp). Every /imu/data_raw sample it answers give
 import sys
 
 from quad_common.node import declare, reliable, run, SENSOR_DATA, sensor_data, stamp_to_s
-from quad_common.node import spin_events, WarnOnce
+from quad_common.node import WarnOnce
 from rclpy.node import Node
 from sensor_msgs.msg import Imu, MagneticField
 
@@ -33,9 +33,9 @@ class DcmNode(Node):
         self.pub = self.create_publisher(Imu, '/imu/data',
                                          reliable(100) if rel else SENSOR_DATA)
         qos = reliable(100) if rel else sensor_data(100)
-        # The events executor (spin_events) runs the callbacks in the order the samples
-        # arrived: a field sample stamped before an IMU sample (published before it) is in the
-        # history when that sample is estimated (results then depend on stamps only).
+        # The magnetometer first: when both are ready in one executor wait, the executor takes
+        # them in the order they were made, so a field sample stamped before an IMU sample is
+        # in the history when that sample is estimated (results then depend on stamps only).
         self.create_subscription(MagneticField, '/imu/mag', self.on_mag, qos)
         self.create_subscription(Imu, '/imu/data_raw', self.on_imu, qos)
 
@@ -55,7 +55,7 @@ class DcmNode(Node):
 
 
 def main(args=None):
-    return run('dcm_node', DcmNode, args, spin=spin_events)
+    return run('dcm_node', DcmNode, args)
 
 
 if __name__ == '__main__':

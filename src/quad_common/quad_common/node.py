@@ -95,21 +95,6 @@ def error_text(exc):
     return f'configuration error: {text}; not started'
 
 
-def spin_events(node):
-    """Spin `node` on rclpy's C++ events executor (rclpy.experimental.EventsExecutor) instead
-    of the Python SingleThreadedExecutor, whose wait set and dispatch were two thirds of
-    dcm_node's, controller_node's and bag_record's CPU (bench/bench_graph.py, issue 17).
-    Callbacks run in the order their messages arrived. Not for callbacks that take the
-    message info (vslam_node's image callback: SystemError inside the executor), nor (yet)
-    for controller_node: its lockstep results changed, up to 0.2 deg, so some of its
-    callbacks still depend on their order."""
-    from rclpy.experimental import EventsExecutor
-    executor = EventsExecutor(context=node.context)
-    executor.add_node(node)
-    while node.context.ok():
-        executor.spin_once(timeout_sec=0.1)
-
-
 def run(name, node_class, args=None, spin=None):
     """main() of a node: clean start-up errors, spin, exit code 0 on SIGINT/SIGTERM.
 

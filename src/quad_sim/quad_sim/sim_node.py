@@ -34,7 +34,7 @@ from quad_sim import conversions as cv
 from quad_sim.runner import SimRunner
 from quad_sim.sim_params import build, SIM_PARAMS
 import rclpy
-from rclpy.experimental import EventsExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, FluidPressure, Image, Imu, MagneticField
@@ -147,9 +147,7 @@ def main(args=None):
             signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
 
     def spin(node):
-        # the C++ events executor: a fifth less sim_node CPU than SingleThreadedExecutor
-        # (bench/bench_graph.py, issue 17)
-        executor = EventsExecutor(context=node.context)
+        executor = SingleThreadedExecutor()
         executor.add_node(node)
         exit_at_end = node.runner.config.on_duration == 'exit'
         try:
