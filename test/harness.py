@@ -26,6 +26,8 @@ import subprocess
 import threading
 import time
 
+import netns
+
 # Must be in the environment before rclpy creates a context.
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 
@@ -148,6 +150,7 @@ class RosGraph:
             'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
             'ROS_LOG_DIR': str(self.log_dir),
             'PYTHONUNBUFFERED': '1',
+            'PYTHONFAULTHANDLER': '1',      # tracebacks on SIGABRT (netns.kill_hung_group)
             'RCUTILS_COLORIZED_OUTPUT': '0',
         })
         self.procs = []
@@ -237,7 +240,7 @@ class RosGraph:
                 proc.popen.wait(timeout)
             except subprocess.TimeoutExpired:
                 proc.killed = True
-                self._kill_group(proc)
+                netns.kill_hung_group(proc.pid)
                 proc.popen.wait(5.0)
                 self.failures.append(f'{proc.name} did not exit within {timeout}s of '
                                      f'{signal.Signals(sig).name}; killed\n{proc.tail()}')

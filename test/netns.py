@@ -51,6 +51,24 @@ def allocate_domain():
     return _allocate_domain()
 
 
+def kill_hung_group(pgid, wait=3.0):
+    """SIGABRT, then SIGKILL, a process group that did not stop: with PYTHONFAULTHANDLER set
+    (ros_env, harness.Graph) each Python process in it first writes every thread's traceback
+    to its log, so the failure says where it hung."""
+    for sig in (signal.SIGABRT, signal.SIGKILL):
+        try:
+            os.killpg(pgid, sig)
+        except ProcessLookupError:
+            return
+        deadline = time.monotonic() + wait
+        while time.monotonic() < deadline:
+            try:
+                os.killpg(pgid, 0)
+            except ProcessLookupError:
+                return
+            time.sleep(0.05)
+
+
 def ros_env(domain, log_dir, profile, peer=None, **extra):
     """Environment of a ROS process on one 'host': discovery through `profile` (a Fast DDS
     XML file) and, if given, the other host's address as a static peer."""
@@ -62,6 +80,7 @@ def ros_env(domain, log_dir, profile, peer=None, **extra):
         'ROS_LOG_DIR': str(log_dir),
         'FASTRTPS_DEFAULT_PROFILES_FILE': str(profile),
         'PYTHONUNBUFFERED': '1',
+        'PYTHONFAULTHANDLER': '1',
         'RCUTILS_COLORIZED_OUTPUT': '0',
     })
     if peer:
@@ -214,10 +233,7 @@ class HostPair:
         try:
             proc.popen.wait(timeout)
         except subprocess.TimeoutExpired:
-            try:
-                os.killpg(proc.pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
+            kill_hung_group(proc.pid)
             proc.popen.wait(5.0)
             self.failures.append(f'{proc.name} ignored SIGINT for {timeout}s; killed\n'
                                  f'{proc.tail()}')
