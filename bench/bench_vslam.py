@@ -1,8 +1,9 @@
-"""V-SLAM speed: per-frame time at 640×480, a cProfile breakdown, the block-structured EKF vs
-filterpy's dense predict/update, the real monoslam_desk sequence, and image-stamp → pose
-latency through DDS (camera_node → vslam_node → this process).
+"""V-SLAM speed: per-frame time at 640×480 and on the real 752×480 EuRoC frames, a cProfile
+breakdown, the block-structured EKF vs filterpy's dense predict/update, the real monoslam_desk
+sequence, and image-stamp → pose latency through DDS (camera_node → vslam_node → this process).
 
-    python bench/bench_vslam.py [--sections frames,profile,peer,desk,latency]
+    python bench/bench_vslam.py [--sections frames,euroc752,profile,peer,desk,latency]
+    taskset -c 0 python bench/bench_vslam.py --sections euroc752     # one core
 
 Writes out/bench/vslam_speed.json.
 """
@@ -22,6 +23,7 @@ sys.path.insert(0, os.path.join(ROOT, 'src', 'quad_vslam'))
 sys.path.insert(0, os.path.join(ROOT, 'src', 'quad_vslam', 'test'))
 sys.path.insert(0, os.path.join(ROOT, 'src', 'quad_sim'))
 sys.path.insert(0, os.path.join(ROOT, 'test'))
+sys.path.insert(0, os.path.join(ROOT, 'bench'))
 
 import quad_vslam  # noqa: E402,F401  (one BLAS thread, before numpy)
 import cv2  # noqa: E402,I100
@@ -80,6 +82,38 @@ def time_frames(model, frames, qs, rate, cfg_kw, profile=False):
     return {'median_ms': float(np.median(t)), 'p90_ms': float(np.percentile(t, 90)),
             'max_ms': float(t.max()), 'matched_median': float(np.median(matched)),
             'map_median': float(np.median(nmap)), 'final_err_deg': float(err)}, prof
+
+
+def euroc752(rounds=3):
+    """Per-frame time on the 95 real 752x480 EuRoC V1_01 frames (bench_vslam_real's loader:
+    lens, camera mount, real gyro): the node's default filter (constant velocity) and the
+    gyro-aided one, 15 and 25 features, with the top-up back-off off (topup_retry_frames 0:
+    a top-up every frame the map is not full, the filter before issue 17) and at its default.
+    The rows run in lockstep frame by frame (bench_vslam_real.run_filters), `rounds` times;
+    per frame the fastest round counts. Time = feed_frame (+ the gyro row's add_imu calls)."""
+    import dataclasses
+    import bench_vslam_real as bvr
+    from quad_vslam import gyro_slam
+    frames, camera, R_body_cam, _, imu = bvr.load_euroc()
+    setups = []
+    for nf in (15, 25):
+        for retry in (0, slam.VslamConfig().topup_retry_frames):
+            cfg = slam.VslamConfig(max_features=nf, topup_retry_frames=retry)
+            setups.append(bvr.Setup(f'default {nf} retry {retry}', '', '', slam.Vslam, cfg))
+            setups.append(bvr.Setup(f'gyro {nf} retry {retry}', '', '', gyro_slam.GyroVslam,
+                                    dataclasses.replace(cfg),
+                                    gyro_slam.GyroConfig(init_bias_std=0.1)))
+    best, matched = {}, {}
+    for _ in range(rounds):
+        runs = bvr.run_filters(setups, camera, frames, imu,
+                               q_body_cam=quat.from_rotation(R_body_cam))
+        for name, run in runs.items():
+            best[name] = run.ms if name not in best else np.minimum(best[name], run.ms)
+            matched[name] = float(np.mean(run.matched))
+    return [{'filter': name.split()[0], 'features': int(name.split()[1]),
+             'topup_retry_frames': int(name.split()[3]), 'median_ms': float(np.median(ms)),
+             'p90_ms': float(np.percentile(ms, 90)), 'matched_mean': matched[name]}
+            for name, ms in best.items()]
 
 
 def profile_table(prof, n=14):
@@ -254,7 +288,7 @@ def latency_run(frames, model, max_features, seconds=15.0, rate=30.0):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument('--sections', default='frames,profile,peer,desk,latency')
+    ap.add_argument('--sections', default='frames,euroc752,profile,peer,desk,latency')
     ap.add_argument('--frames', type=int, default=300)
     args = ap.parse_args()
     sections = args.sections.split(',')
@@ -278,6 +312,18 @@ def main():
             print(f'{nf:8d} {r["median_ms"]:8.2f} {r["p90_ms"]:8.2f} {r["max_ms"]:8.2f} '
                   f'{r["matched_median"]:8.1f} {r["map_median"]:5.0f} '
                   f'{"met" if r["median_ms"] <= goal else "MISSED":>7s}')
+    if 'euroc752' in sections:
+        result['euroc752'] = rows = euroc752()
+        print('\nper-frame time, 95 real EuRoC frames 752x480, CPUs '
+              f'{sorted(os.sched_getaffinity(0))} (goal: 25 features <= 4 ms median, one core)')
+        print(f'{"filter":8s} {"features":>8s} {"retry":>5s} {"median":>7s} {"p90":>7s} '
+              f'{"matched":>8s} {"x retry 0":>9s}')
+        base = {(r['filter'], r['features']): r['median_ms'] for r in rows
+                if r['topup_retry_frames'] == 0}
+        for r in rows:
+            print(f'{r["filter"]:8s} {r["features"]:8d} {r["topup_retry_frames"]:5d} '
+                  f'{r["median_ms"]:7.2f} {r["p90_ms"]:7.2f} {r["matched_mean"]:8.1f} '
+                  f'{r["median_ms"] / base[(r["filter"], r["features"])]:9.2f}')
     if 'profile' in sections:
         _, prof = time_frames(model, frames, qs, rate, {'max_features': 15}, profile=True)
         result['profile'] = profile_table(prof)

@@ -5,6 +5,7 @@
     max_features: 15  # features in the state at most [count]
     min_visible: 5  # add features when fewer are predicted visible [count]
     max_new_per_frame: 4  # features initialised per frame at most [count]
+    topup_retry_frames: 4  # frames to wait after a top-up (map not full, enough visible) found no usable corner; 0 = retry every frame [count]
     rho0: 0.1  # initial inverse depth [1/unit]
     rho_var: 0.5  # initial inverse-depth variance [1/unit^2]
     pixel_var: 0.25  # measurement noise R [px^2]

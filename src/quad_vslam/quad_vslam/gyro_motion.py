@@ -44,21 +44,30 @@ def predict_with_noise(xc, omega_m, n, dt):
     return out
 
 
+# the constant parts of F and G (copied per step: cheaper than building them)
+_F0 = np.eye(CAM_DIM)
+_G0 = np.zeros((CAM_DIM, 9))
+_G0[V_SL, 0:3] = np.eye(3)
+_G0[B_SL, 6:9] = np.eye(3)
+_DIAG3 = (np.arange(3), np.arange(3))
+
+
 def jacobians(xc, omega_m, dt):
     """F = ∂f/∂x_c (13×13) and G = ∂f/∂n (13×9), n = [V, n_g, n_b]."""
-    q = xc[Q_SL]
     w = omega_m - xc[B_SL]
-    qw = quat.from_rotvec(w * dt)
+    return _jacobians(xc[Q_SL], w, quat.from_rotvec(w * dt), dt)
+
+
+def _jacobians(q, w, qw, dt):
+    """jacobians() given q, the rate w = ω_m − b and qw = q(w Δt)."""
     dq_dw = quat.left_matrix(q) @ quat.from_omega_dt_jacobian(w, dt)     # eq. 4.14–4.16
-    F = np.eye(CAM_DIM)
-    F[R_SL, V_SL] = dt * np.eye(3)
+    F = _F0.copy()
+    F[R_SL, V_SL][_DIAG3] = dt
     F[Q_SL, Q_SL] = quat.right_matrix(qw)                                # eq. 4.13
     F[Q_SL, B_SL] = -dq_dw
-    G = np.zeros((CAM_DIM, 9))
-    G[R_SL, 0:3] = dt * np.eye(3)
-    G[V_SL, 0:3] = np.eye(3)
+    G = _G0.copy()
+    G[R_SL, 0:3][_DIAG3] = dt
     G[Q_SL, 3:6] = -dq_dw
-    G[B_SL, 6:9] = np.eye(3)
     return F, G
 
 
@@ -86,9 +95,12 @@ def propagate_camera(xc, Pcc, segments, sigma_a, gyro_noise, bias_walk, dt_ref=0
     for dt, w in segments:
         if dt <= 0.0:
             continue
-        F, G = jacobians(x, w, dt)
+        rate = w - x[B_SL]
+        qw = quat.from_rotvec(rate * dt)
+        F, G = _jacobians(x[Q_SL], rate, qw, dt)
         pn = noise_variances(dt, sigma_a, gyro_noise, bias_walk, dt_ref)
-        x = predict_state(x, w, dt)
+        x[R_SL] += x[V_SL] * dt                       # predict_state, sharing q(w dt)
+        x[Q_SL] = quat.mul(x[Q_SL], qw)
         P = F @ P @ F.T + (G * pn) @ G.T
         Phi = F @ Phi
     x[Q_SL] /= np.linalg.norm(x[Q_SL])

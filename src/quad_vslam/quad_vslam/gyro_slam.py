@@ -235,7 +235,9 @@ class GyroVslam(slam.Vslam):
             self._refresh_fast()
         elif t > self._fast[0]:
             tf, xc, Pcc = self._fast
-            segs = gm.segments_between(list(self.imu_t)[-2:], list(self.imu_w)[-2:], tf, t)
+            last = range(-min(2, len(self.imu_t)), 0)     # the newest two, without a copy
+            segs = gm.segments_between([self.imu_t[k] for k in last],
+                                       [self.imu_w[k] for k in last], tf, t)
             xc, Pcc, _ = self._propagate(xc, Pcc, segs)
             self._fast = (float(t), xc, Pcc)
         return self.fast_pose()

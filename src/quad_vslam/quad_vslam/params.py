@@ -17,6 +17,8 @@ FILTER = (
     Param('min_visible', 5, 'add features when fewer are predicted visible', 'count',
           (1, 100)),
     Param('max_new_per_frame', 4, 'features initialised per frame at most', 'count', (1, 50)),
+    Param('topup_retry_frames', 4, 'frames to wait after a top-up (map not full, enough '
+          'visible) found no usable corner; 0 = retry every frame', 'count', (0, 1000)),
     Param('rho0', 0.1, 'initial inverse depth', '1/unit', (1e-4, 10.0)),
     Param('rho_var', 0.5, 'initial inverse-depth variance', '1/unit^2', (1e-6, 100.0)),
     Param('pixel_var', 0.25, 'measurement noise R', 'px^2', (1e-4, 100.0)),

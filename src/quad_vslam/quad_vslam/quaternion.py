@@ -10,6 +10,9 @@ from quad_common.rotations import (angle_between, conj, from_euler_rpy,  # noqa:
                                    to_rotvec)
 
 
+_EYE3 = np.eye(3)
+
+
 def from_omega_dt_jacobian(omega, dt):
     """∂q(ωΔt)/∂ω (4×3), thesis eq. 4.15–4.16."""
     omega = np.asarray(omega, dtype=float)
@@ -23,8 +26,9 @@ def from_omega_dt_jacobian(omega, dt):
         return J
     s, c = np.sin(a * th), np.cos(a * th)
     u = omega / th
+    uu = np.outer(u, u)
     J[0] = -a * s * u
-    J[1:] = (s / th) * (np.eye(3) - np.outer(u, u)) + a * c * np.outer(u, u)
+    J[1:] = (s / th) * (_EYE3 - uu) + a * c * uu
     return J
 
 

@@ -17,6 +17,7 @@ RANSAC, coarse-to-fine search).
 """
 import dataclasses
 from dataclasses import dataclass, field
+import itertools
 import time
 
 import cv2
@@ -45,6 +46,7 @@ class VslamConfig:
     max_features: int = _D['max_features']
     min_visible: int = _D['min_visible']
     max_new_per_frame: int = _D['max_new_per_frame']
+    topup_retry_frames: int = _D['topup_retry_frames']
     rho0: float = _D['rho0']
     rho_var: float = _D['rho_var']
     pixel_var: float = _D['pixel_var']
@@ -226,6 +228,7 @@ class Vslam:
         self.status = INITIALIZING
         self.no_match_frames = 0
         self.search_fail_frames = 0
+        self.topup_wait = 0          # frames before the next top-up after one found nothing
         self.high_nis_frames = 0
         self.reset_count += 1
 
@@ -366,13 +369,22 @@ class Vslam:
         # would carry its error into the map for good instead of ending in LOST.
         visible_left = n_vis - sum(1 for f in bad if f in vis)
         uv_new = np.zeros((0, 2))
-        if self.search_fail_frames == 0 and (visible_left < c.min_visible
-                                             or len(self.feats) < c.max_features):
+        # A top-up of a map that is not full but has enough visible features waits
+        # topup_retry_frames after one that found no usable corner: the same view gives the
+        # same corners (in repeated texture most fail the distinctiveness test, each costing
+        # a correlation over its neighbourhood), so retrying every frame only costs time.
+        needed = visible_left < c.min_visible
+        waiting = self.topup_wait > 0
+        self.topup_wait -= waiting
+        if self.search_fail_frames == 0 and (
+                needed or (len(self.feats) < c.max_features and not waiting)):
             keep_uv = uvp[[k for k, f in enumerate(vis) if f in self.feats]] if n_vis else \
                 np.zeros((0, 2))
             visible_now = {id(f) for f in vis}
             uv_new, n_replaced = self._add_features(image, keep_uv, visible_left, visible_now)
             removed += n_replaced
+            if not needed and len(uv_new) == 0:
+                self.topup_wait = c.topup_retry_frames
         res.features_added = len(uv_new)
         res.features_removed = removed
         res.features_in_map = len(self.feats)
@@ -629,8 +641,9 @@ class Vslam:
                                           blockSize=3)
         if corners is None:
             return np.zeros((0, 2)), 0
-        corners = [uv for uv in np.round(2.0 * corners.reshape(-1, 2) + 0.5)
-                   if self._good_candidate(image, uv)][:want]
+        good = (uv for uv in np.round(2.0 * corners.reshape(-1, 2) + 0.5)
+                if self._good_candidate(image, uv))
+        corners = list(itertools.islice(good, want))    # tested only until `want` are found
         n_need = len(corners) - max(0, c.max_features - len(self.feats))
         replaced = 0
         if n_need > 0:

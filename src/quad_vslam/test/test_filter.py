@@ -274,3 +274,38 @@ def test_failed_updates_and_warps_are_counted(monkeypatch):
         assert res.update_failures == 1
     assert n_warp > 0 and n_warp == v.warp_failures
     assert res.state == slam.TRACKING            # searched with the unwarped patches
+
+
+@pytest.mark.parametrize('retry, min_visible, expected', [
+    (3, 3, [1, 0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0]),     # a fruitless top-up waits 3 frames
+    (0, 3, [1] * 12),                                 # 0: every frame, as the thesis filter
+    (3, 100, [1] * 12),                               # too few visible: every frame anyway
+])
+def test_topup_waits_after_finding_nothing(monkeypatch, retry, min_visible, expected):
+    """A map that is not full is topped up every frame until a top-up finds no usable corner
+    while enough features are visible: then the next topup_retry_frames frames skip it."""
+    cam = CameraModel(320, 240, 250.0, 250.0, 159.5, 119.5)
+    scene = BoxScene(cam)
+    v = slam.Vslam(cam, slam.VslamConfig(max_features=40, min_visible=min_visible,
+                                         topup_retry_frames=retry))
+    v.align(gimbal_attitude(0.0))
+    R_wc, C = camera_pose(gimbal_attitude(0.0))
+    image = scene.render(R_wc, C, 2.0)
+    for k in range(5):
+        res = v.feed_frame(k / 30.0, image)
+    assert res.state == slam.TRACKING and 3 <= res.features_in_map < 40
+    calls = []
+    add = v._add_features
+
+    def counted(*args):
+        calls.append(len(calls))
+        return add(*args)
+    monkeypatch.setattr(v, '_add_features', counted)
+    monkeypatch.setattr(v, '_good_candidate', lambda image, uv: False)   # nothing usable
+    attempts = []
+    for k in range(5, 17):
+        n = len(calls)
+        res = v.feed_frame(k / 30.0, image)
+        attempts.append(len(calls) - n)
+        assert res.state == slam.TRACKING and res.features_added == 0
+    assert attempts == expected
