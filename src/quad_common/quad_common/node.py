@@ -95,6 +95,20 @@ def error_text(exc):
     return f'configuration error: {text}; not started'
 
 
+def spin_events(node):
+    """Spin `node` on rclpy's C++ events executor (rclpy.experimental.EventsExecutor) instead
+    of the Python SingleThreadedExecutor, whose wait set and dispatch are two thirds of a
+    simple node's CPU (bench/bench_graph.py, issue 17). Callbacks run in the order their
+    messages arrived. Used by bag_record only: its subscriptions are raw (no message is
+    converted to Python). In a fresh-clone test run, sim_node on this executor died once
+    taking a message, so the typed nodes stay on the Python executor."""
+    from rclpy.experimental import EventsExecutor
+    executor = EventsExecutor(context=node.context)
+    executor.add_node(node)
+    while node.context.ok():
+        executor.spin_once(timeout_sec=0.1)
+
+
 def run(name, node_class, args=None, spin=None):
     """main() of a node: clean start-up errors, spin, exit code 0 on SIGINT/SIGTERM.
 
