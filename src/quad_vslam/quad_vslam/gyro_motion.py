@@ -27,11 +27,14 @@ B_SL = slice(10, 13)
 CAM_DIM = 13
 
 
-def predict_state(xc, omega_m, dt):
-    """f(x_c, ω_m, n = 0): the predicted 13-vector; omega_m in camera axes [rad/s]."""
+def predict_state(xc, omega_m, dt, qw=None):
+    """f(x_c, ω_m, n = 0): the predicted 13-vector; omega_m in camera axes [rad/s]; qw, if
+    given, is q((ω_m − b) Δt), already computed."""
     out = np.array(xc[:CAM_DIM], dtype=float)
     out[R_SL] = xc[R_SL] + xc[V_SL] * dt
-    out[Q_SL] = quat.mul(xc[Q_SL], quat.from_rotvec((omega_m - xc[B_SL]) * dt))
+    if qw is None:
+        qw = quat.from_rotvec((omega_m - xc[B_SL]) * dt)
+    out[Q_SL] = quat.mul(xc[Q_SL], qw)
     return out
 
 
@@ -99,8 +102,7 @@ def propagate_camera(xc, Pcc, segments, sigma_a, gyro_noise, bias_walk, dt_ref=0
         qw = quat.from_rotvec(rate * dt)
         F, G = _jacobians(x[Q_SL], rate, qw, dt)
         pn = noise_variances(dt, sigma_a, gyro_noise, bias_walk, dt_ref)
-        x[R_SL] += x[V_SL] * dt                       # predict_state, sharing q(w dt)
-        x[Q_SL] = quat.mul(x[Q_SL], qw)
+        x = predict_state(x, w, dt, qw)
         P = F @ P @ F.T + (G * pn) @ G.T
         Phi = F @ Phi
     x[Q_SL] /= np.linalg.norm(x[Q_SL])

@@ -375,7 +375,8 @@ class Vslam:
         # a correlation over its neighbourhood), so retrying every frame only costs time.
         needed = visible_left < c.min_visible
         waiting = self.topup_wait > 0
-        self.topup_wait -= waiting
+        if waiting:
+            self.topup_wait -= 1
         if self.search_fail_frames == 0 and (
                 needed or (len(self.feats) < c.max_features and not waiting)):
             keep_uv = uvp[[k for k, f in enumerate(vis) if f in self.feats]] if n_vis else \
