@@ -90,7 +90,9 @@ class DcmParams:
     #      vehicle is not rotating;
     #   4. accelerometer misalignment estimate delta (a small body-fixed rotation, |delta_i|
     #      <= align_limit): the measured direction is corrected to u + delta x u and delta
-    #      adapts with -k_align w (omega x e_rp), observable once the vehicle rotates.
+    #      adapts with -k_align w (omega x e_rp) / (1 + J / align_info_half), observable once
+    #      the vehicle rotates; J = integral of w |omega|^2 dt, the trusted excitation seen so
+    #      far: a constant is learned fast at first, then averaged ever more finely.
     # 'thesis': eq. 3.32-3.49 as before (fixed PI gains, per-sample magnitude weight).
     mode: str = 'robust'
     startup_time: float = 3.0      # start-up phase length [s] (0 = none)
@@ -101,7 +103,9 @@ class DcmParams:
     accel_error_ref: float = 0.015  # RMS roll/pitch disagreement that halves the trust [rad]
     trust_tau: float = 1.0         # time constant of the trust statistics [s]
     ki_rate_band: float = 0.3      # |omega| at which the bias integral stops [rad/s]
-    k_align: float = 6.0           # accelerometer misalignment adaptation gain [1/rad]
+    k_align: float = 12.0          # accelerometer misalignment adaptation gain [1/rad]
+    align_info_half: float = 0.2   # excitation J at which that gain has halved, 0 = constant
+    #                                gain [rad^2/s]
     align_limit: float = 0.05      # max accelerometer misalignment estimate per axis [rad]
 
     def __post_init__(self):
@@ -122,7 +126,8 @@ def _fast_constants(p):
                 float(p.kp_min), p.kp_rp - p.kp_min, float(p.ki_rp), float(p.ki_yaw),
                 1.0 / p.ki_rate_band, -p.k_align, float(p.align_limit), -p.align_limit,
                 bool(p.use_mag), float(p.kp_yaw), math.cos(dec), math.sin(dec),
-                float(p.integral_limit), -p.integral_limit, bool(p.second_order))
+                float(p.integral_limit), -p.integral_limit, bool(p.second_order),
+                1.0 / p.align_info_half if p.align_info_half > 0.0 else 0.0)
     except (ArithmeticError, TypeError, ValueError):
         return None
 
@@ -163,6 +168,7 @@ class DcmState(NamedTuple):
     still_n: int = 0             # 0 while averaging the start-up bias, -1 once closed
     align: tuple = (0.0, 0.0, 0.0)  # accelerometer misalignment estimate (small rotation) [rad]
     err_mean: tuple = (0.0, 0.0, 0.0)  # low-passed e_rp [rad]
+    align_j: float = 0.0         # excitation J of the misalignment gain (DcmParams) [rad^2/s]
 
 
 def _norm3(x, y, z):
@@ -259,9 +265,9 @@ def update(state: DcmState, gyro: Sequence[float], accel: Sequence[float],
             return _update_thesis(state, gyro, accel, mag, dt, params)
         return _update_robust(state, gyro, accel, mag, dt, params)
     (inv_g, inv_band, tau, inv_tau, t_start, c_vib, c_err, kp_min, dkp, ki_rp, ki_yaw,
-     inv_rate, nk_align, la, nla, use_mag, kp_yaw, cdec, sdec, lim, nlim, second) = k
+     inv_rate, nk_align, la, nla, use_mag, kp_yaw, cdec, sdec, lim, nlim, second, inv_half) = k
     ((r00, r01, r02, r10, r11, r12, r20, r21, r22), (oix, oiy, oiz), _, _, _, t, vib, err, glp,
-     still_sum, still_n, (dlx, dly, dlz), (mx_, my_, mz_)) = state
+     still_sum, still_n, (dlx, dly, dlz), (mx_, my_, mz_), aj) = state
     gx, gy, gz = gyro
     ax, ay, az = accel
     t += dt
@@ -303,7 +309,8 @@ def update(state: DcmState, gyro: Sequence[float], accel: Sequence[float],
         wr = w + (1.0 - w) * wr
         kiy = ki_yaw * wr
         if nk_align != 0.0:
-            ka = nk_align * w * dt
+            aj += w * (wx * wx + wy * wy + wz * wz) * dt
+            ka = nk_align * w * dt / (1.0 + aj * inv_half)
             dlx += ka * (wy * ez - wz * ey)
             dly += ka * (wz * ex - wx * ez)
             dlz += ka * (wx * ey - wy * ex)
@@ -368,7 +375,7 @@ def update(state: DcmState, gyro: Sequence[float], accel: Sequence[float],
         return _new(DcmState, (_propagate(r00, r01, r02, r10, r11, r12, r20, r21, r22, dx, dy,
                                           dz, False), (oix, oiy, oiz), (ax, ay, az),
                                (wx, wy, wz), w, t, vib, err, glp, still_sum, still_n,
-                               (dlx, dly, dlz), (mx_, my_, mz_)))
+                               (dlx, dly, dlz), (mx_, my_, mz_), aj))
     # Kinematics: R <- R M, M = I + S(d) + S(d)^2/2 (S^2 = d d^T - |d|^2 I); rows X, Y only.
     hx, hy = 0.5 * dx, 0.5 * dy
     pxx, pyy, pzz = hx * dx, hy * dy, 0.5 * dz * dz
@@ -393,7 +400,7 @@ def update(state: DcmState, gyro: Sequence[float], accel: Sequence[float],
     e = 1.5 - 0.5 * (z0 * z0 + z1 * z1 + z2 * z2)
     return _new(DcmState, ((x0, x1, x2, y0, y1, y2, e * z0, e * z1, e * z2), (oix, oiy, oiz),
                            (ax, ay, az), (wx, wy, wz), w, t, vib, err, glp, still_sum, still_n,
-                           (dlx, dly, dlz), (mx_, my_, mz_)))
+                           (dlx, dly, dlz), (mx_, my_, mz_), aj))
 
 
 def _thesis_fast(state, gyro, accel, mag, dt, k):
@@ -636,6 +643,7 @@ def _update_robust(state, gyro, accel, mag, dt, params):
     # Roll/pitch error e_rp = a_hat x r_z (as in the thesis mode), body frame.
     ex = ey = ez = 0.0
     dlx, dly, dlz = state.align
+    aj = state.align_j
     if an > 1e-6:
         ux, uy, uz = ax / an, ay / an, az / an
         # misalignment-corrected direction u + delta x u
@@ -701,8 +709,15 @@ def _update_robust(state, gyro, accel, mag, dt, params):
             # A body-fixed misalignment delta of the accelerometer, under rotation, needs a
             # correction kp e ~ omega x delta that a constant bias cannot give (it looks
             # like a bias that changes with the rate): delta follows the gradient of |e|^2,
-            # d delta/dt = -k_align w (omega x e), learned as fast as the trust allows.
-            ka, la = -p.k_align * w * dt, p.align_limit
+            # d delta/dt = -k_align w (omega x e) / (1 + J / align_info_half), learned as fast
+            # as the trust allows at first; as the trusted excitation J = int w |omega|^2 dt
+            # grows, the gain falls (as a least-squares estimate of a constant averages ever
+            # more samples), so that the accelerometer noise does not keep it wandering.
+            aj += w * (wx * wx + wy * wy + wz * wz) * dt
+            ka = -p.k_align * w * dt
+            if p.align_info_half > 0.0:
+                ka /= 1.0 + aj * (1.0 / p.align_info_half)
+            la = p.align_limit
             dlx += ka * (wy * ez - wz * ey)
             dly += ka * (wz * ex - wx * ez)
             dlz += ka * (wx * ey - wy * ex)
@@ -751,7 +766,7 @@ def _update_robust(state, gyro, accel, mag, dt, params):
         (wx + px) * dt, (wy + py) * dt, (wz + pz) * dt, p.second_order)
     return DcmState((x0, x1, x2, y0, y1, y2, z0, z1, z2), (oix, oiy, oiz), (ax, ay, az),
                     (wx, wy, wz), w, t, vib, err, glp, still_sum, still_n, (dlx, dly, dlz),
-                    (mx_, my_, mz_))
+                    (mx_, my_, mz_), aj)
 
 
 # -- input checks -------------------------------------------------------------------------

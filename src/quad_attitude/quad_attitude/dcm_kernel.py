@@ -11,7 +11,7 @@ costs its dispatch (~0.5 us). test_dcm_fast.py checks it against ``dcm._update_r
 
 Layout of ``s`` (float64, SIZE): R row-major [0:9], omega_I [9:12], last accel [12:15],
 omega [15:18], w [18], t [19], vib [20], err [21], gyro_lp [22:25], gyro_lp set (0/1) [25],
-still_sum [26:39], still_n [39], align [40:43], err_mean [43:46].
+still_sum [26:39], still_n [39], align [40:43], err_mean [43:46], align_j [46].
 """
 import math
 
@@ -22,9 +22,9 @@ try:
 except ImportError:          # the pure path runs (dcm.DcmFilter)
     numba = None
 
-R, OI, ACC, OMEGA, W, T, VIB, ERR, GLP, GLP_SET, STILL, STILL_N, ALIGN, EMEAN = (
-    0, 9, 12, 15, 18, 19, 20, 21, 22, 25, 26, 39, 40, 43)
-SIZE = 46
+R, OI, ACC, OMEGA, W, T, VIB, ERR, GLP, GLP_SET, STILL, STILL_N, ALIGN, EMEAN, AJ = (
+    0, 9, 12, 15, 18, 19, 20, 21, 22, 25, 26, 39, 40, 43, 46)
+SIZE = 47
 STILL_TAU = 0.1         # = dcm.STILL_TAU [s]
 STILL_MIN = 40          # = dcm.STILL_MIN [-]
 STILL_BLOCK = 0.25      # = dcm.STILL_BLOCK [s]
@@ -39,7 +39,8 @@ def pack(state) -> np.ndarray:
         s[GLP:GLP_SET + 1] = state.gyro_lp + (1.0,)
     s[STILL:STILL_N] = state.still_sum
     s[STILL_N] = state.still_n
-    s[ALIGN:SIZE] = state.align + state.err_mean
+    s[ALIGN:AJ] = state.align + state.err_mean
+    s[AJ] = state.align_j
     return s
 
 
@@ -49,7 +50,7 @@ def fields(s):
     return (tuple(v[R:OI]), tuple(v[OI:ACC]), tuple(v[ACC:OMEGA]), tuple(v[OMEGA:W]), v[W],
             v[T], v[VIB], v[ERR], tuple(v[GLP:GLP_SET]) if v[GLP_SET] else None,
             tuple(v[STILL:STILL_N]), int(v[STILL_N]), tuple(v[ALIGN:EMEAN]),
-            tuple(v[EMEAN:SIZE]))
+            tuple(v[EMEAN:AJ]), v[AJ])
 
 
 def _clamp(v, lo, hi):
@@ -143,7 +144,8 @@ def _step(s, k, gx, gy, gz, ax, ay, az, mx, my, mz, has_mag, dt):
         wr = w + (1.0 - w) * wr
         kiy = ki_yaw * wr
         if nk_align != 0.0:
-            ka = nk_align * w * dt
+            s[AJ] += w * (wx * wx + wy * wy + wz * wz) * dt
+            ka = nk_align * w * dt / (1.0 + s[AJ] * k[22])
             dlx = _clamp(dlx + ka * (wy * ez - wz * ey), -la, la)
             dly = _clamp(dly + ka * (wz * ex - wx * ez), -la, la)
             dlz = _clamp(dlz + ka * (wx * ey - wy * ex), -la, la)
@@ -156,9 +158,9 @@ def _step(s, k, gx, gy, gz, ax, ay, az, mx, my, mz, has_mag, dt):
         oiy += ki_e * ey
         oiz += ki_e * ez
     else:               # start-up: fast P gain, no integral, the still gyro averaged
-        kp_e, w, kiy = k[22] * wm, wm, 0.0
+        kp_e, w, kiy = k[23] * wm, wm, 0.0
         if s[STILL_N] == 0.0:
-            if _startup_average(s, gx, gy, gz, dev, dt, t, k[23]):
+            if _startup_average(s, gx, gy, gz, dev, dt, t, k[24]):
                 _startup_bias(s, lim)     # motion: the average is closed, it is the bias
                 oix, oiy, oiz = s[OI], s[OI + 1], s[OI + 2]
                 s[STILL_N] = -1.0

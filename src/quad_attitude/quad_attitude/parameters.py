@@ -61,6 +61,9 @@ DCM_NODE = (
           ROBUST + 'body rate at which the bias integral stops', 'rad/s', (1e-6, 100.0)),
     Param('k_align', _D.k_align, ROBUST + 'accelerometer misalignment adaptation gain, 0 = off',
           '1/rad', (0.0, 1000.0)),
+    Param('align_info_half', _D.align_info_half,
+          ROBUST + 'trusted excitation (integral of w omega^2 dt) at which the misalignment '
+          'gain has halved, 0 = constant gain', 'rad^2/s', (0.0, 1000.0)),
     Param('align_limit', _D.align_limit,
           ROBUST + 'max accelerometer misalignment estimate per axis', 'rad', (0.0, 0.5)),
     Param('max_dt', _E.max_dt, 'longer stamp gaps are not integrated', 's', (0.001, 10.0)),

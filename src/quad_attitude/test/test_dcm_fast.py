@@ -83,13 +83,15 @@ VARIANTS = [
 
 
 def _differences(a, b):
-    """Largest difference of the float fields of two states, and whether the rest match."""
+    """Largest difference of the float fields of two states, and whether the rest match.
+    Scalars are compared relative to their size above 1: the time and the excitation
+    integral align_j (thousands of rad^2/s on the 44 rad/s log) are sums."""
     d = 0.0
     for fa, fb in zip(a, b):
         if isinstance(fa, tuple):
             d = max([d] + [abs(x - y) for x, y in zip(fa, fb)])
         elif isinstance(fa, float):
-            d = max(d, abs(fa - fb))
+            d = max(d, abs(fa - fb) / max(1.0, abs(fb)))
     return d, a.still_n == b.still_n and (a.gyro_lp is None) == (b.gyro_lp is None)
 
 

@@ -151,6 +151,39 @@ def test_accelerometer_misalignment_is_learned_under_rotation():
     assert err[dcm.DcmParams().k_align] < 0.5 * err[0.0], err
 
 
+def test_misalignment_gain_falls_with_the_excitation():
+    """An aligned accelerometer (1 % noise) on a stand rocking about a tilted axis: with the
+    gain falling as the trusted excitation J = int w |omega|^2 dt grows, the misalignment
+    estimate averages the noise instead of wandering with it (as with a constant gain)."""
+    r0 = dcm.matrix_from_euler(0.0, math.radians(20), 0.0)
+    up_body = r0.T @ [0, 0, 1.0]
+
+    def rate(t):
+        return up_body * (0.3 * math.sin(0.4 * (t - 3.5)) if t > 3.5 else 0.0)
+
+    rs, gyro, accel = _const_rate_log(24000, 0.005, rate, r0, np.array([0.01, -0.005, 0.0]),
+                                      acc_sd=0.1)
+    wander, j_end = {}, {}
+    for half in (0.0, dcm.DcmParams().align_info_half):
+        p = dcm.DcmParams(use_mag=False, align_info_half=half)
+        st = dcm.initial_state(accel[0], None, p)
+        dev, j = [], 0.0
+        for k, (g, a) in enumerate(zip(gyro, accel)):
+            st = dcm.update(st, g, a, None, 0.005, p)
+            if st.t > p.startup_time:
+                w = np.asarray(st.omega)
+                j += st.accel_weight * float(w @ w) * 0.005
+            if k >= 12000:
+                u = rs[k].T @ [0, 0, 1.0]
+                d = np.asarray(st.align)
+                dev.append(np.linalg.norm(d - d.dot(u) * u))
+        wander[half] = math.degrees(math.sqrt(np.mean(np.square(dev))))
+        j_end[half] = (st.align_j, j)
+    for half in j_end:     # J as the filter keeps it (the rate taken before its bias update)
+        assert math.isclose(*j_end[half], rel_tol=1e-4), j_end
+    assert wander[dcm.DcmParams().align_info_half] < 0.5 * wander[0.0], wander
+
+
 def test_mode_thesis_ignores_the_robust_parameters():
     rs, gyro, accel = _const_rate_log(400, 0.005, lambda t: (0.3, -0.2, 0.1), np.eye(3),
                                       np.array([0.01, 0, 0]))
