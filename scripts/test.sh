@@ -5,8 +5,7 @@
 #
 # Usage: scripts/test.sh [pytest args for the integration tests, e.g. -k bags]
 # When run as root, the tests run in a private network namespace (nothing leaves the machine,
-# and concurrent runs cannot see each other's DDS traffic) with a private /dev/shm;
-# QUAD_NO_NETNS=1 disables that.
+# and concurrent runs cannot see each other's DDS traffic); QUAD_NO_NETNS=1 disables that.
 set -uo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
@@ -15,11 +14,8 @@ if [ -z "${QUAD_IN_NETNS:-}" ]; then
   # --bench: the peers, among them MAVProxy, the real ground station a bridge test uses.
   scripts/setup.sh --bench || exit 1
   if [ "$(id -u)" = 0 ] && [ -z "${QUAD_NO_NETNS:-}" ] && command -v unshare >/dev/null \
-     && unshare -n -m true 2>/dev/null; then
-    # --mount + a tmpfs on /dev/shm: Fast DDS's shared-memory segments of this run live and
-    # die with it; segments left on the machine by killed processes (any graph's) are not seen.
-    exec unshare -n -m env QUAD_IN_NETNS=1 bash -c \
-      'ip link set lo up && mount -t tmpfs -o size=2g tmpfs /dev/shm && exec "$0" "$@"' \
+     && unshare -n true 2>/dev/null; then
+    exec unshare -n env QUAD_IN_NETNS=1 bash -c 'ip link set lo up && exec "$0" "$@"' \
       "$0" "$@"
   fi
 fi
