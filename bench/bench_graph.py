@@ -373,8 +373,7 @@ def pct(xs, q):
 
 # -- profile (py-spy) -------------------------------------------------------------------------
 def py_spy(args):
-    for cand in (args.py_spy, shutil.which('py-spy'), '/tmp/h17/pyspy/bin/py-spy',
-                 '/tmp/pyspy/bin/py-spy'):
+    for cand in (args.py_spy, shutil.which('py-spy'), '/tmp/pyspy/bin/py-spy'):
         if cand and os.access(cand, os.X_OK):
             return cand
     return None

@@ -91,18 +91,19 @@ def euroc752(rounds=3):
     a top-up every frame the map is not full, the filter before issue 17) and at its default.
     The rows run in lockstep frame by frame (bench_vslam_real.run_filters), `rounds` times;
     per frame the fastest round counts. Time = feed_frame (+ the gyro row's add_imu calls)."""
-    import dataclasses
     import bench_vslam_real as bvr
     from quad_vslam import gyro_slam
     frames, camera, R_body_cam, _, imu = bvr.load_euroc()
-    setups = []
+    setups, rows = [], {}
     for nf in (15, 25):
         for retry in (0, slam.VslamConfig().topup_retry_frames):
             cfg = slam.VslamConfig(max_features=nf, topup_retry_frames=retry)
-            setups.append(bvr.Setup(f'default {nf} retry {retry}', '', '', slam.Vslam, cfg))
-            setups.append(bvr.Setup(f'gyro {nf} retry {retry}', '', '', gyro_slam.GyroVslam,
-                                    dataclasses.replace(cfg),
-                                    gyro_slam.GyroConfig(init_bias_std=0.1)))
+            for kind, cls, gcfg in (('default', slam.Vslam, None),
+                                    ('gyro', gyro_slam.GyroVslam,
+                                     gyro_slam.GyroConfig(init_bias_std=0.1))):
+                name = f'{kind} {nf} retry {retry}'    # Setup.build copies the configs
+                setups.append(bvr.Setup(name, '', '', cls, cfg, gcfg))
+                rows[name] = {'filter': kind, 'features': nf, 'topup_retry_frames': retry}
     best, matched = {}, {}
     for _ in range(rounds):
         runs = bvr.run_filters(setups, camera, frames, imu,
@@ -110,9 +111,8 @@ def euroc752(rounds=3):
         for name, run in runs.items():
             best[name] = run.ms if name not in best else np.minimum(best[name], run.ms)
             matched[name] = float(np.mean(run.matched))
-    return [{'filter': name.split()[0], 'features': int(name.split()[1]),
-             'topup_retry_frames': int(name.split()[3]), 'median_ms': float(np.median(ms)),
-             'p90_ms': float(np.percentile(ms, 90)), 'matched_mean': matched[name]}
+    return [dict(rows[name], median_ms=float(np.median(ms)),
+                 p90_ms=float(np.percentile(ms, 90)), matched_mean=matched[name])
             for name, ms in best.items()]
 
 
