@@ -5,6 +5,7 @@
 - `declare(node, table)`: declare a quad_common.params table, typed, with its ranges.
 - QoS profiles of docs/CONTRACT.md; `WarnOnce`; message stamps ↔ seconds.
 """
+from inspect import iscoroutine
 import re
 import sys
 
@@ -12,10 +13,14 @@ from builtin_interfaces.msg import Time
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 import rclpy
 from rclpy._rclpy_pybind11 import RCLError
-from rclpy.exceptions import ParameterException
+from rclpy.exceptions import InvalidHandle, ParameterException
 from rclpy.executors import ExternalShutdownException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile,
                        ReliabilityPolicy)
+from rclpy.serialization import deserialize_message
+from rclpy.signals import SignalHandlerGuardCondition
+from rclpy.subscription import Subscription
 
 from .stamps import stamp_to_s  # noqa: F401  (the nodes' stamps → seconds)
 
@@ -95,24 +100,150 @@ def error_text(exc):
     return f'configuration error: {text}; not started'
 
 
-def spin_events(node):
-    """Spin `node` on rclpy's C++ events executor (rclpy.experimental.EventsExecutor) instead
-    of the Python SingleThreadedExecutor, whose wait set and dispatch are two thirds of a
-    simple node's CPU (bench/bench_graph.py, issue 17). Callbacks run in the order their
-    messages arrived. Used by bag_record only: its subscriptions are raw (no message is
-    converted to Python). In a fresh-clone test run, sim_node on this executor died once
-    taking a message, so the typed nodes stay on the Python executor."""
-    from rclpy.experimental import EventsExecutor
-    executor = EventsExecutor(context=node.context)
-    executor.add_node(node)
-    while node.context.ok():
-        executor.spin_once(timeout_sec=0.1)
+def spin_node(node, until=None, timeout_sec=0.1):
+    """Spin one node in this thread until its context shuts down or `until()` is true.
+
+    The same work, in the same order, as rclpy's SingleThreadedExecutor on one node (per wait:
+    waitables, timers, subscriptions, guard conditions, clients, services, each in the node's
+    order; a message taken just before its callback; exceptions propagated), without most of
+    its Python per wait: the wait set, the entities' handles and pointers are made again only
+    when the node's entities change, no handle context is entered, no Task made per callback.
+    That Python was two thirds of a simple node's CPU (bench/bench_graph.py, issue 17).
+    SIGINT/SIGTERM wake the wait (rclpy's signal guard condition); `until` is checked at least
+    every `timeout_sec`. An entity destroyed by a callback is skipped for the rest of that
+    wait."""
+    ctx = node.context
+    sigint = SignalHandlerGuardCondition(ctx)
+    timeout_ns = int(timeout_sec * 1e9)
+    message_only = Subscription.CallbackType.MessageOnly
+    warn = WarnOnce(node.get_logger())
+    entities = None
+    try:
+        while ctx.ok() and not (until is not None and until()):
+            now = (list(node.waitables), list(node.timers), list(node.subscriptions),
+                   list(node.guards), list(node.clients), list(node.services))
+            if now != entities:
+                entities = now
+                wait_set = _wait_set(ctx, now, sigint)
+                waitables = now[0]
+                timers, subs, guards, clients, services = (
+                    [(e.handle, e.handle.pointer, e) for e in kind] for kind in now[1:])
+                subs = [(h, p, s.msg_type, s.raw, s.callback, s._callback_type is message_only)
+                        for h, p, s in subs]
+            wait_set.clear_entities()
+            for w in waitables:
+                w.add_to_wait_set(wait_set)
+            for h, *_ in timers:
+                wait_set.add_timer(h)
+            for h, *_ in subs:
+                wait_set.add_subscription(h)
+            for h, *_ in guards:
+                wait_set.add_guard_condition(h)
+            wait_set.add_guard_condition(sigint.handle)
+            for h, *_ in clients:
+                wait_set.add_client(h)
+            for h, *_ in services:
+                wait_set.add_service(h)
+            wait_set.wait(timeout_ns)
+            if not ctx.ok():
+                break
+            for w in waitables:
+                if w.is_ready(wait_set):
+                    _run(w.execute(w.take_data()))
+            ready = wait_set.get_ready_entities('timer')
+            for h, p, t in timers if ready else ():
+                if p in ready and _alive(h) and h.is_timer_ready():
+                    h.call_timer()
+                    _run(t.callback())
+            ready = wait_set.get_ready_entities('subscription')
+            for h, p, msg_type, raw, callback, only in subs if ready else ():
+                if p in ready and _alive(h):
+                    taken = _take(h, msg_type, raw, warn)
+                    if taken is not None:
+                        _run(callback(taken[0]) if only else callback(*taken))
+            ready = wait_set.get_ready_entities('guard_condition')
+            for h, p, g in guards if ready else ():
+                if p in ready and g.callback is not None:
+                    _run(g.callback())
+            ready = wait_set.get_ready_entities('client')
+            for h, p, c in clients if ready else ():
+                if p in ready and _alive(h):
+                    header, response = h.take_response(c.srv_type.Response)
+                    if header is not None:
+                        try:
+                            future = c.get_pending_request(header.request_id.sequence_number)
+                        except KeyError:    # the request was cancelled
+                            continue
+                        future.set_result(response)
+            ready = wait_set.get_ready_entities('service')
+            for h, p, s in services if ready else ():
+                if p in ready and _alive(h):
+                    request, header = h.service_take_request(s.srv_type.Request)
+                    if header is not None:
+                        s.send_response(s.callback(request, s.srv_type.Response()), header)
+    except (InvalidHandle, RCLError):
+        if ctx.ok():        # else: the context was shut down under the wait (SIGINT)
+            raise
+    finally:
+        sigint.destroy()
+
+
+def _alive(handle):
+    """False once the entity was destroyed (by a callback of the same wait)."""
+    try:
+        with handle:
+            return True
+    except InvalidHandle:
+        return False
+
+
+def _take(handle, msg_type, raw, warn):
+    """(message, info) of a ready subscription, or None. Typed messages are taken serialized
+    and converted here: rclpy's typed take drops the Python error of a failed conversion and
+    raises `RuntimeError: Unable to convert call argument '0'` (seen in sim_node, once in a
+    test run), the message lost and the node ended; taken serialized, the error is logged
+    (once per message type and error) and the conversion tried again, the message dropped
+    only if it fails three times."""
+    taken = handle.take_message(msg_type, True)
+    if taken is None or raw:
+        return taken
+    data, info = taken
+    for attempt in range(3):
+        try:
+            return deserialize_message(data, msg_type), info
+        except Exception as exc:    # noqa: B902  (whatever the conversion raised)
+            warn((msg_type, type(exc).__name__, attempt == 2),
+                 f'converting a {msg_type.__name__} message failed: {exc!r}; '
+                 + ('message dropped' if attempt == 2 else 'tried again'))
+    return None
+
+
+def _wait_set(ctx, entities, sigint):
+    """An rcl wait set sized for the node's entities (and the signal guard condition)."""
+    waitables, timers, subs, guards, clients, services = entities
+    n = [len(subs), len(guards) + 1, len(timers), len(clients), len(services), 0]
+    for w in waitables:
+        e = w.get_num_entities()
+        for i, k in enumerate(('num_subscriptions', 'num_guard_conditions', 'num_timers',
+                               'num_clients', 'num_services', 'num_events')):
+            n[i] += getattr(e, k)
+    return _rclpy.WaitSet(*n, ctx.handle)
+
+
+def _run(result):
+    """Run a coroutine callback to its end (none of ours awaits anything else)."""
+    if iscoroutine(result):
+        try:
+            result.send(None)
+        except StopIteration:
+            return
+        raise RuntimeError('a callback awaited something: not supported by spin_node')
 
 
 def run(name, node_class, args=None, spin=None):
     """main() of a node: clean start-up errors, spin, exit code 0 on SIGINT/SIGTERM.
 
-    spin(node) replaces rclpy.spin (e.g. a multi-threaded executor)."""
+    spin(node) replaces spin_node (e.g. a multi-threaded executor)."""
     try:
         rclpy.init(args=args)
     except CONFIG_ERRORS as exc:    # malformed --ros-args or parameter file
@@ -127,7 +258,7 @@ def run(name, node_class, args=None, spin=None):
             print(f'{name}: {error_text(exc)}', file=sys.stderr)
             code = EXIT_CODE
         else:
-            (spin or rclpy.spin)(node)
+            (spin or spin_node)(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RCLError:

@@ -28,13 +28,11 @@ import sys
 from ament_index_python.packages import get_package_share_directory
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
-from quad_common.node import declare, reliable, run, SENSOR_DATA, WarnOnce
+from quad_common.node import declare, reliable, run, SENSOR_DATA, spin_node, WarnOnce
 from quad_interfaces.msg import MotorCommand, RcChannels, VslamStatus
 from quad_sim import conversions as cv
 from quad_sim.runner import SimRunner
 from quad_sim.sim_params import build, SIM_PARAMS
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, FluidPressure, Image, Imu, MagneticField
@@ -147,12 +145,10 @@ def main(args=None):
             signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
 
     def spin(node):
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
         exit_at_end = node.runner.config.on_duration == 'exit'
         try:
-            while rclpy.ok() and not (node.runner.finished and exit_at_end):
-                executor.spin_once(timeout_sec=0.05)
+            spin_node(node, until=lambda: node.runner.finished and exit_at_end,
+                      timeout_sec=0.05)
         finally:
             failed.append(node.sim_failed)
 

@@ -443,10 +443,10 @@ class VslamNode(Node):
 
 
 def _spin(node):
-    """rclpy.spin, then the one-line summary; SIGINT between executor steps can make taking a
-    message fail inside rclpy once the context is shut down (not an error then)."""
+    """qnode.spin_node, then the one-line summary; SIGINT between executor steps can make taking
+    a message fail inside rclpy once the context is shut down (not an error then)."""
     try:
-        rclpy.spin(node)
+        qnode.spin_node(node)
     except RuntimeError:
         if rclpy.ok():
             raise

@@ -14,7 +14,7 @@ import argparse
 import pathlib
 import sys
 
-from quad_common.node import run, spin_events
+from quad_common.node import run
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -185,8 +185,7 @@ def main(argv=None):
         # SIGINT and SIGTERM end the spin; destroying the node closes the bag
         return run('bag_record', lambda: Recorder(args.output, args.topics, args.all,
                                                   args.storage, args.flush, args.exclude,
-                                                  compress=args.zstd), args=argv,
-                   spin=spin_events)
+                                                  compress=args.zstd), args=argv)
     except BagError as exc:
         print(f'bag_record: {exc}', file=sys.stderr)
         return 1
