@@ -2,6 +2,8 @@
 
 - `run(name, node_class)`: main() of a node, with one-line start-up errors for bad
   parameters and malformed parameter files, exit code 0 on SIGINT/SIGTERM.
+- `spin_node(node)`: the spin loop of every node: rclpy's single-threaded dispatch without most
+  of its per-wait Python (issue 17).
 - `declare(node, table)`: declare a quad_common.params table, typed, with its ranges.
 - QoS profiles of docs/CONTRACT.md; `WarnOnce`; message stamps ↔ seconds.
 """
