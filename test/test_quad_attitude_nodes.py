@@ -223,6 +223,61 @@ class _Feeder:
         return round(self.t, 6)
 
 
+def test_controller_step_does_not_depend_on_the_arrival_order(tmp_path):
+    """The raw sample and the DCM's /imu/data of one stamp come over two paths, in either
+    order. Two controller_nodes get the same samples, one raw first, one /imu/data first:
+    the same command for every stamp, with the DCM's gyro bias of that stamp. Armed at hover,
+    first with raw and DCM roll rate 0.1 rad/s (no bias), then with raw 0.2 and DCM 0.1 (a bias
+    of 0.1): the corrected rate, and so the command, stays that of the first phase. (The
+    first samples are not compared: whether a node has an attitude for its very first raw
+    sample depends on the order too.)"""
+    with RosGraph(tmp_path) as g:
+        topics = ('/imu/data_raw', '/imu/data', '/rc/in', '/motors/command')
+        for name, prefix in (('ctl_raw_first', ''), ('ctl_imu_first', '/b')):
+            g.start('quad_attitude', 'controller_node', name=name,
+                    params={'imu_sync_timeout': SYNC_TIMEOUT},
+                    remap={t: prefix + t for t in topics} if prefix else None)
+        order = {'': ('/imu/data_raw', '/imu/data'), '/b': ('/imu/data', '/imu/data_raw')}
+        pubs = {p: {t: g.publisher(p + t, m, RELIABLE)
+                    for t, m in zip(topics[:3], (Imu, Imu, RcChannels))} for p in order}
+        cmds = {p: g.collect(p + '/motors/command', MotorCommand, qos=RELIABLE) for p in order}
+        _wait_sub(g, *(x for d in pubs.values() for x in d.values()))
+        hover = [1500, 1500, 1400, 1500, 1000, 1000]
+        t, phases = 50.0, {1: [], 2: []}
+        for phase, raw_rate in ((1, 0.1), (2, 0.2)):
+            deadline = time.monotonic() + 30.0
+            while len(phases[phase]) < 80 and time.monotonic() < deadline:
+                t = round(t + 0.005, 6)
+                rc = _stamp(RcChannels(), t)
+                rc.channels_us, rc.rssi = hover, 255
+                msg = {'/imu/data_raw': _raw(t, np.eye(3), gyro=(raw_rate, 0.0, 0.0)),
+                       '/imu/data': _raw(t, np.eye(3), gyro=(0.1, 0.0, 0.0))}
+                set_orientation(msg['/imu/data'].orientation, np.eye(3))
+                msg['/imu/data'].orientation_covariance[0] = 1e-4
+                for p in order:
+                    pubs[p]['/rc/in'].publish(rc)
+                for k in range(2):
+                    for p in order:
+                        pubs[p][order[p][k]].publish(msg[order[p][k]])
+                    time.sleep(0.002)
+                # the next sample once both answered this one (as a lockstep sim does)
+                if all(cmds[p].wait_for(1, timeout=5.0,
+                                        predicate=lambda m: round(_t(m), 6) == t)
+                       for p in order):
+                    phases[phase].append(t)
+            assert len(phases[phase]) == 80, (phase, len(phases[phase]))
+
+        def by_stamp(p):
+            return {round(_t(m), 6): (tuple(int(x) for x in m.pwm_us), m.armed)
+                    for m in cmds[p].msgs}
+        a, b = by_stamp(''), by_stamp('/b')
+        stamps = phases[1][10:] + phases[2]         # from the first attitude on, both armed
+        assert [a[s] for s in stamps] == [b[s] for s in stamps]
+        ref = a[phases[1][-1]]
+        assert ref[1] and ref[0][1] != ref[0][3], ref      # armed, the roll rate is acted on
+        assert {a[s] for s in phases[2]} == {ref}
+
+
 def test_controller_node(tmp_path):
     with RosGraph(tmp_path) as g:
         c = g.start('quad_attitude', 'controller_node',

@@ -78,6 +78,7 @@ class ControllerNode(Node):
         self.vision_delay_ns = int(round(values['vision_delay'] * 1e9))
         self.bias = (0.0, 0.0, 0.0)  # gyro bias from the DCM [rad/s]
         self.raw_gyro = {}           # stamp (sec, nanosec) -> raw gyro, for the bias
+        self.imu_rate = None         # (stamp (sec, nanosec), rate) of the latest /imu/data
         self.last_pwm = ctl.disarmed_output(self.params.vehicle)
         self.last_armed = False
         self.reference = self.error = (0.0, 0.0, 0.0)
@@ -149,10 +150,9 @@ class ControllerNode(Node):
             return
         t = stamp_to_s(msg.header.stamp)
         self.att_imu = Stamped(t, att)
-        raw = self.raw_gyro.get((msg.header.stamp.sec, msg.header.stamp.nanosec))
-        w = cv.vec3(msg.angular_velocity)
-        if raw is not None and all(math.isfinite(x) for x in w):
-            self.bias = tuple(r - c for r, c in zip(raw, w))
+        key = (msg.header.stamp.sec, msg.header.stamp.nanosec)
+        self.imu_rate = (key, cv.vec3(msg.angular_velocity))
+        self.update_bias(key)
         self.sync_lost = False
         while self.pending and stamp_to_s(self.pending[0][1].header.stamp) <= t:
             self.step(self.pending.popleft()[1])
@@ -187,9 +187,11 @@ class ControllerNode(Node):
             self.pub_cmd.publish(cv.motor_command_msg(msg.header, self.last_pwm,
                                                       self.last_armed))
             return
-        self.raw_gyro[(msg.header.stamp.sec, msg.header.stamp.nanosec)] = gyro
+        key = (msg.header.stamp.sec, msg.header.stamp.nanosec)
+        self.raw_gyro[key] = gyro
         if len(self.raw_gyro) > 64:
             self.raw_gyro.pop(next(iter(self.raw_gyro)))
+        self.update_bias(key)       # /imu/data of this stamp may have come first
         # Wait for the DCM's answer, unless it will not come: no DCM output yet or for a while,
         # sync lost, or an accelerometer reading the DCM drops.
         imu = self.att_imu
@@ -202,6 +204,14 @@ class ControllerNode(Node):
         else:
             self.flush_pending()
             self.step(msg)
+
+    def update_bias(self, key):
+        """The DCM's gyro bias from the raw and the /imu/data sample of one stamp, whichever
+        came first (so a step's bias does not depend on the order they arrived in)."""
+        raw = self.raw_gyro.get(key)
+        if raw is not None and self.imu_rate is not None and self.imu_rate[0] == key \
+                and all(math.isfinite(x) for x in self.imu_rate[1]):
+            self.bias = tuple(r - c for r, c in zip(raw, self.imu_rate[1]))
 
     def flush_pending(self):
         while self.pending:

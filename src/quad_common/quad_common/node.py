@@ -115,7 +115,7 @@ def spin_node(node, until=None, timeout_sec=0.1):
     every `timeout_sec`. An entity destroyed by a callback is skipped for the rest of that
     wait."""
     ctx = node.context
-    sigint = SignalHandlerGuardCondition(ctx)
+    sigint = _signal_guard(ctx)
     timeout_ns = int(timeout_sec * 1e9)
     message_only = Subscription.CallbackType.MessageOnly
     warn = WarnOnce(node.get_logger())
@@ -126,7 +126,7 @@ def spin_node(node, until=None, timeout_sec=0.1):
                    list(node.guards), list(node.clients), list(node.services))
             if now != entities:
                 entities = now
-                wait_set = _wait_set(ctx, now, sigint)
+                wait_set = _wait_set(ctx, now)
                 waitables = now[0]
                 timers, subs, guards, clients, services = (
                     [(e.handle, e.handle.pointer, e) for e in kind] for kind in now[1:])
@@ -186,8 +186,21 @@ def spin_node(node, until=None, timeout_sec=0.1):
     except (InvalidHandle, RCLError):
         if ctx.ok():        # else: the context was shut down under the wait (SIGINT)
             raise
-    finally:
-        sigint.destroy()
+
+
+_SIGNAL_GUARDS = {}
+
+
+def _signal_guard(ctx):
+    """The guard condition rclpy's signal thread triggers on SIGINT/SIGTERM, one per context,
+    destroyed when the context shuts down. Not when the spin ends: the spin ends on the signal
+    while that thread may still be triggering it (the likely cause of a live_view crash on
+    SIGINT in a test run)."""
+    gc = _SIGNAL_GUARDS.get(id(ctx))
+    if gc is None:
+        gc = _SIGNAL_GUARDS[id(ctx)] = SignalHandlerGuardCondition(ctx)
+        ctx.on_shutdown(lambda: _SIGNAL_GUARDS.pop(id(ctx)).destroy())
+    return gc
 
 
 def _alive(handle):
@@ -220,7 +233,7 @@ def _take(handle, msg_type, raw, warn):
     return None
 
 
-def _wait_set(ctx, entities, sigint):
+def _wait_set(ctx, entities):
     """An rcl wait set sized for the node's entities (and the signal guard condition)."""
     waitables, timers, subs, guards, clients, services = entities
     n = [len(subs), len(guards) + 1, len(timers), len(clients), len(services), 0]
