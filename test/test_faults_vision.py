@@ -209,13 +209,21 @@ def test_sudden_large_rotation(tmp_path):
     assert abs(turn) > 50.0, turn
     states = [(t_of(s), s.state) for s in vst.msgs]
     lost = [t for t, s in states if s == LOST and 3.0 <= t < 5.0]
-    t_track = first_after(vst.msgs, 3.5, lambda s: s.state == TRACKING)
+    # Back to TRACKING within 1 s of the turn's end: the last status in [3.5, 5) that is not
+    # TRACKING is before 4.5 s, and TRACKING ones follow. Counted on the statuses received:
+    # /vslam/status is reliable keep-last 10 (docs/CONTRACT.md), so a test process that lags
+    # by more than 10 frames misses some; their count is printed.
+    window = [(t, s) for t, s in states if 3.5 <= t < 5.0]
+    not_tracking = [t for t, s in window if s != TRACKING]
+    t_back = max(not_tracking, default=3.5)
     t, err = errors_vs_truth([p for p in poses.msgs if t_of(p) >= 4.5], gt_t, gt_rpy,
                              pose=True)
-    print(f'sudden rotation: LOST {len(lost)} times, tracking at '
-          f'+{(t_track or 99) - 3.5:.3f} s after the turn, roll/pitch error from 1 s after '
+    print(f'sudden rotation: LOST {len(lost)} times, {len(not_tracking)} of the '
+          f'{len(window)} statuses received in [3.5, 5) s not TRACKING (of 90 sent), last '
+          f'at +{t_back - 3.5:.3f} s after the turn, roll/pitch error from 1 s after '
           f'max {err[:, :2].max():.2f} deg, yaw {err[:, 2].max():.2f} deg')
-    assert t_track is not None and t_track - 3.5 < 1.0
+    assert t_back - 3.5 < 1.0
+    assert any(s == TRACKING and t > t_back for t, s in window)
     assert err[:, :2].max() < 2.0
     if lost:
         assert 'V-SLAM lost' in log
