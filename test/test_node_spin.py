@@ -1,6 +1,9 @@
 """quad_common.node.spin_node, the single-node spin loop every quad-vision node runs on:
 subscriptions (typed, raw, with message info), timers, services and `until`, against a peer
 spun by rclpy's own executor (the harness node), over DDS in one process."""
+import signal
+import subprocess
+import sys
 import threading
 import time
 
@@ -137,3 +140,43 @@ def test_spin_node_propagates_a_callback_exception(tmp_path):
         s.thread.join(5.0)
         assert not s.thread.is_alive()
         assert [str(e) for e in s.error] == ['callback failed at 4']
+
+
+HANGING_NODE = """
+import sys, time
+from quad_common import node as qnode
+from rclpy.node import Node
+
+
+class Hanging(Node):
+    def __init__(self):
+        super().__init__('hanging')
+        print('up', flush=True)
+
+    def destroy_node(self):        # a teardown that never ends
+        time.sleep(120)
+
+
+sys.exit(qnode.run('hanging', Hanging))
+"""
+
+
+def test_run_ends_a_hung_teardown(tmp_path):
+    """A node whose teardown hangs after SIGINT (rclpy's DDS participant teardown has, in
+    test runs) still exits, with its exit code, TEARDOWN_S after the teardown began."""
+    with RosGraph(tmp_path) as g:      # its domain, log folder and environment
+        proc = subprocess.Popen([sys.executable, '-c', HANGING_NODE], env=g.env, text=True,
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        try:
+            assert proc.stdout.readline().strip() == 'up'
+            t0 = time.monotonic()
+            proc.send_signal(signal.SIGINT)
+            _, err = proc.communicate(timeout=qnode.TEARDOWN_S + 30.0)
+            took = time.monotonic() - t0
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    assert proc.returncode == 0, err
+    assert 'hanging: shutdown not finished after 5.0 s' in err, err
+    assert qnode.TEARDOWN_S <= took < qnode.TEARDOWN_S + 25.0, took

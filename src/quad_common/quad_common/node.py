@@ -8,8 +8,10 @@
 - QoS profiles of docs/CONTRACT.md; `WarnOnce`; message stamps ↔ seconds.
 """
 from inspect import iscoroutine
+import os
 import re
 import sys
+import threading
 
 from builtin_interfaces.msg import Time
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
@@ -193,9 +195,8 @@ _SIGNAL_GUARDS = {}
 
 def _signal_guard(ctx):
     """The guard condition rclpy's signal thread triggers on SIGINT/SIGTERM, one per context,
-    destroyed when the context shuts down. Not when the spin ends: the spin ends on the signal
-    while that thread may still be triggering it (the likely cause of a live_view crash on
-    SIGINT in a test run)."""
+    destroyed when the context shuts down (as rclpy's executors destroy theirs), not when the
+    spin ends: the spin ends on the signal while that thread may still be triggering it."""
     gc = _SIGNAL_GUARDS.get(id(ctx))
     if gc is None:
         gc = _SIGNAL_GUARDS[id(ctx)] = SignalHandlerGuardCondition(ctx)
@@ -281,7 +282,27 @@ def run(name, node_class, args=None, spin=None):
             raise
         # SIGINT/SIGTERM shut the context down while spin() was building its wait set
     finally:
+        # The node's work is done; what is left is rclpy's teardown. Its destruction of the DDS
+        # participant (Node.destroy_node -> destroy_when_not_in_use) has hung for good in some
+        # test runs (a dcm_node and a controller_node after SIGINT; their stacks from
+        # netns.kill_hung_group), so a watchdog ends the process if the teardown takes longer
+        # than TEARDOWN_S, with the exit code the process would have had.
+        watchdog = threading.Timer(TEARDOWN_S, _teardown_hung,
+                                   (name, 1 if sys.exc_info()[0] is not None else code))
+        watchdog.daemon = True
+        watchdog.start()
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+        watchdog.cancel()
     return code
+
+
+TEARDOWN_S = 5.0
+
+
+def _teardown_hung(name, code):
+    print(f'{name}: shutdown not finished after {TEARDOWN_S} s (rclpy / DDS teardown hung); '
+          'exiting without it', file=sys.stderr, flush=True)
+    sys.stdout.flush()
+    os._exit(code)
