@@ -115,7 +115,9 @@ def spin_node(node, until=None, timeout_sec=0.1):
     That Python was two thirds of a simple node's CPU (bench/bench_graph.py, issue 17).
     SIGINT/SIGTERM wake the wait (rclpy's signal guard condition); `until` is checked at least
     every `timeout_sec`. An entity destroyed by a callback is skipped for the rest of that
-    wait."""
+    wait. One thread only: no handle is held while waiting, so the node's entities must not be
+    destroyed from another thread while it spins (rclpy's executors hold them; the test
+    harness, which destroys a timer from the test's thread, stays on rclpy's)."""
     ctx = node.context
     sigint = _signal_guard(ctx)
     timeout_ns = int(timeout_sec * 1e9)
