@@ -315,6 +315,7 @@ def _probe_main(argv):
     import threading
 
     import rclpy
+    import rclpy.executors
     from rclpy.executors import ExternalShutdownException
     from rclpy.qos import QoSProfile, qos_profile_sensor_data, ReliabilityPolicy, \
         DurabilityPolicy
@@ -325,13 +326,18 @@ def _probe_main(argv):
                     "reliable, latched; a trailing '+' waits for a publisher before ready")
     args = ap.parse_args(argv)
     qos_of = {
-        'sensor': qos_profile_sensor_data,
+        # best effort like the publishers, but a deep reader history: a probe that lags
+        # behind a faster-than-real-time lockstep run (the Python probe at ~1500 samples/s)
+        # must not drop what did cross the link (qos_profile_sensor_data keeps 5)
+        'sensor': QoSProfile(depth=1000, reliability=qos_profile_sensor_data.reliability),
         'reliable': QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE),
         'latched': QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                               durability=DurabilityPolicy.TRANSIENT_LOCAL),
     }
     rclpy.init()
     node = rclpy.create_node(f'probe_{os.getpid()}')
+    executor = rclpy.executors.SingleThreadedExecutor()
+    executor.add_node(node)
     data, subs, needed = {}, {}, []
     lock = threading.Lock()
     for spec in args.specs:
@@ -354,7 +360,7 @@ def _probe_main(argv):
     wrote_ready, next_count = False, 0.0
     try:
         while rclpy.ok():
-            rclpy.spin_once(node, timeout_sec=0.05)
+            executor.spin_once(timeout_sec=0.05)
             if time.monotonic() >= next_count:
                 next_count = time.monotonic() + 0.2
                 with lock:

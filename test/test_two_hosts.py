@@ -84,7 +84,8 @@ def run_split_graph(tmp_path, domain, time_mode, duration):
             '/sim/ground_truth', 0) >= n_gt, 30.0)
         for side in out:
             hosts.stop(probes[side])
-        sim_log = sim.tail(5)
+        udp = hosts.udp_stats('ground')
+        sim_log = sim.tail(5) + f'\nground UDP: {udp}'
         hosts.stop_all()
         assert not hosts.failures, '\n---\n'.join(hosts.failures)
     return netns.read_probe(out['vehicle']), netns.read_probe(out['ground']), sim_log
