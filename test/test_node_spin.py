@@ -151,6 +151,10 @@ from rclpy.node import Node
 class Hanging(Node):
     def __init__(self):
         super().__init__('hanging')
+        self.up = self.create_timer(0.01, self.spinning)
+
+    def spinning(self):            # 'up' once spinning: a SIGINT before run() holds the node
+        self.destroy_timer(self.up)  # would end the constructor, and no teardown would run
         print('up', flush=True)
 
     def destroy_node(self):        # a teardown that never ends
