@@ -13,7 +13,6 @@ namespace. Measured on message stamps; every wait is a predicate with a deadline
 import math
 import os
 import pathlib
-import signal
 
 from harness import RosGraph, wait_exit, wait_until
 from nav_msgs.msg import Odometry
@@ -86,10 +85,7 @@ def test_ardupilot_flies_quad_sim_on_attitude_targets(tmp_path):
         finally:
             for p in (bridge, apn):
                 g.stop(p)
-            # SIGTERM, ArduPilot SITL's own stop signal (it ends its loop), while the sim
-            # still answers it; SIGINT only works where it was not ignored by whoever started
-            # the test run (a background job of a shell script ignores it)
-            g.stop(sitl, timeout=5.0, expect_code=None, sig=signal.SIGTERM)
+            g.stop(sitl, timeout=5.0, expect_code=None)
             g.stop(sim, expect_code=None)
     with truth._cond:
         msgs = list(truth.msgs)
