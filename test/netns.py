@@ -20,6 +20,7 @@ JSON when SIGINT/SIGTERM stops it.
 import json
 import os
 import pathlib
+import re
 import shutil
 import signal
 import subprocess
@@ -96,6 +97,30 @@ def _netns(pid):
 def wait_until(pred, timeout, period=0.05):
     from harness import wait_until as harness_wait_until
     return harness_wait_until(pred, timeout, period)
+
+
+TEARDOWN_HUNG_EXIT = 1      # faulthandler's exit code (quad_common.node.run's watchdog)
+
+
+def teardown_hung(code, output):
+    """Whether a process ended through quad_common.node.run's teardown watchdog: rclpy's
+    Node.destroy_node hung after a clean stop and faulthandler ended it (its 'Timeout' dump,
+    with the stack in destroy_node). Anything else (another code, a hang elsewhere) is not."""
+    dump = _teardown_dump(output)
+    return code == TEARDOWN_HUNG_EXIT and dump is not None and 'in destroy_node' in dump
+
+
+def _teardown_dump(output):
+    m = re.search(r'^Timeout \(\d+:\d\d:\d\d(\.\d+)?\)!$', output, re.M)
+    return None if m is None else output[m.end():]
+
+
+def report_teardown_hung(name, output):
+    """A pytest warning (visible in the summary, not a failure) with the hung stack."""
+    import warnings
+    dump = _teardown_dump(output) or ''
+    warnings.warn(f'{name}: rclpy teardown (Node.destroy_node) hung after SIGINT; ended by '
+                  f'its teardown watchdog:{dump[:3000]}', RuntimeWarning, stacklevel=2)
 
 
 class Proc:
@@ -239,7 +264,9 @@ class HostPair:
                                  f'{proc.tail()}')
             return proc.popen.returncode
         code = proc.popen.returncode
-        if expect_code is not None and code != expect_code:
+        if expect_code == 0 and teardown_hung(code, proc.tail(400)):
+            report_teardown_hung(proc.name, proc.tail(400))
+        elif expect_code is not None and code != expect_code:
             self.failures.append(f'{proc.name} exited with {code}\n{proc.tail()}')
         return code
 

@@ -8,6 +8,7 @@ import threading
 import time
 
 from harness import RosGraph, wait_until
+import netns
 from quad_common import node as qnode
 import rclpy
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -143,7 +144,7 @@ def test_spin_node_propagates_a_callback_exception(tmp_path):
 
 
 HANGING_NODE = """
-import sys, time
+import ctypes, sys
 from quad_common import node as qnode
 from rclpy.node import Node
 
@@ -157,8 +158,8 @@ class Hanging(Node):
         self.destroy_timer(self.up)  # would end the constructor, and no teardown would run
         print('up', flush=True)
 
-    def destroy_node(self):        # a teardown that never ends
-        time.sleep(120)
+    def destroy_node(self):        # a teardown that never ends, in C code holding the GIL
+        ctypes.PyDLL(None).sleep(120)  # (as rclpy's destroy_when_not_in_use did)
 
 
 sys.exit(qnode.run('hanging', Hanging))
@@ -166,8 +167,9 @@ sys.exit(qnode.run('hanging', Hanging))
 
 
 def test_run_ends_a_hung_teardown(tmp_path):
-    """A node whose teardown hangs after SIGINT (rclpy's DDS participant teardown has, in
-    test runs) still exits, with its exit code, TEARDOWN_S after the teardown began."""
+    """A node whose teardown hangs after SIGINT in C code that holds the GIL (rclpy's
+    Node.destroy_node has, in test runs) still exits TEARDOWN_S after the teardown began, with
+    exit code 1 and the stacks on stderr, which the harness recognises (netns.teardown_hung)."""
     with RosGraph(tmp_path) as g:      # its domain, log folder and environment
         proc = subprocess.Popen([sys.executable, '-c', HANGING_NODE], env=g.env, text=True,
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE)
@@ -181,6 +183,8 @@ def test_run_ends_a_hung_teardown(tmp_path):
             if proc.poll() is None:
                 proc.kill()
                 proc.wait()
-    assert proc.returncode == 0, err
-    assert 'hanging: shutdown not finished after 5.0 s' in err, err
+    assert proc.returncode == netns.TEARDOWN_HUNG_EXIT, err
+    assert 'Timeout (0:00:05)!' in err and 'in destroy_node' in err, err
+    assert netns.teardown_hung(proc.returncode, err)
+    assert not netns.teardown_hung(0, err) and not netns.teardown_hung(1, 'Traceback ...')
     assert qnode.TEARDOWN_S <= took < qnode.TEARDOWN_S + 25.0, took

@@ -7,11 +7,10 @@
 - `declare(node, table)`: declare a quad_common.params table, typed, with its ranges.
 - QoS profiles of docs/CONTRACT.md; `WarnOnce`; message stamps ↔ seconds.
 """
+import faulthandler
 from inspect import iscoroutine
-import os
 import re
 import sys
-import threading
 
 from builtin_interfaces.msg import Time
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
@@ -284,27 +283,19 @@ def run(name, node_class, args=None, spin=None):
             raise
         # SIGINT/SIGTERM shut the context down while spin() was building its wait set
     finally:
-        # The node's work is done; what is left is rclpy's teardown. Its destruction of the DDS
-        # participant (Node.destroy_node -> destroy_when_not_in_use) has hung for good in some
-        # test runs (a dcm_node and a controller_node after SIGINT; their stacks from
-        # netns.kill_hung_group), so a watchdog ends the process if the teardown takes longer
-        # than TEARDOWN_S, with the exit code the process would have had.
-        watchdog = threading.Timer(TEARDOWN_S, _teardown_hung,
-                                   (name, 1 if sys.exc_info()[0] is not None else code))
-        watchdog.daemon = True
-        watchdog.start()
+        # The node's work is done; what is left is rclpy's teardown. Its destruction of the node
+        # (Node.destroy_node -> destroy_when_not_in_use, a C++ call that holds the GIL) has
+        # hung for good in some test runs under load (a dcm_node and a controller_node after
+        # SIGINT; their stacks from netns.kill_hung_group). faulthandler's watchdog is a C
+        # thread that needs no GIL: TEARDOWN_S into a hung teardown it writes every thread's
+        # stack to stderr and ends the process with exit code 1 (a Python timer thread
+        # cannot run while the GIL is held, and did not).
+        faulthandler.dump_traceback_later(TEARDOWN_S, exit=True)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
-        watchdog.cancel()
+        faulthandler.cancel_dump_traceback_later()
     return code
 
 
 TEARDOWN_S = 5.0
-
-
-def _teardown_hung(name, code):
-    print(f'{name}: shutdown not finished after {TEARDOWN_S} s (rclpy / DDS teardown hung); '
-          'exiting without it', file=sys.stderr, flush=True)
-    sys.stdout.flush()
-    os._exit(code)
