@@ -42,13 +42,21 @@ def _graph(g, sim_params, faults, controller=True):
                              'dst': '/camera/image_raw', 'faults': faults}],
                         ack={'src': '/vslam/status', 'dst': '/fault/vslam_status'})
     g.start('quad_attitude', 'dcm_node', params={'use_sim_time': True})
+    # aligned to the DCM at the first frame 1 s in, as the experiments do: which frame is
+    # aligned then does not depend on when this node's /imu/data subscription matched (with
+    # align_delay 0, the first frame after the first received estimate: a different attitude
+    # from run to run, which the vision-in-the-loop flight carried to 1-3 deg after LOST)
     vs = g.start('quad_vslam', 'vslam_node', params={'use_sim_time': True,
-                                                     'align_on_start': True})
+                                                     'align_on_start': True, 'align_delay': 1.0})
     procs = [relay, vs]
     if controller:
         procs.append(g.start('quad_attitude', 'controller_node',
                              params={'use_sim_time': True, 'attitude_source': 'rc',
-                                     'imu_sync_timeout': 0.5}))
+                                     'imu_sync_timeout': 0.5,
+                                     # a pose used from t_frame + the sim's vision_delay on
+                                     # (24 physics ticks), when the sim has waited for it:
+                                     # the same flight on every run (scripts/graph.sh)
+                                     'vision_delay': SIM['vision_delay']}))
     # start once dcm_node (and the controller) subscribe the IMU and this test the ground
     # truth: a reliable message published before the match is lost to it
     start = {'start_subscribers': 2 if controller else 1}

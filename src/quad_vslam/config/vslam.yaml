@@ -34,7 +34,7 @@
     nis_lost: 40.0  # mean NIS above this ...
     nis_lost_frames: 4  # ... for this many frames in a row -> LOST [count]
     camera_mount_rpy_deg: [0.0, 0.0, 0.0]  # camera mount rotation about body x y z applied to the forward-looking camera_optical mount [deg]
-    align_on_start: false  # align the attitude to the first /imu/data orientation
+    align_on_start: false  # align a frame's attitude to the /imu/data orientation of its own stamp: the first frame once /imu/data has started (see align_delay)
     align_delay: 0.0  # align_on_start: align at the first frame this long (stamp time) after the first image, once /imu/data has started, so the IMU estimate has settled [s]
     imu_max_age: 0.5  # IMU attitude older than this (vs the image stamp) is not used [s]
     map_frame: map  # map frame

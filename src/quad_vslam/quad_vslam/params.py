@@ -63,7 +63,8 @@ FILTER = (
 NODE = (
     Param('camera_mount_rpy_deg', [0.0, 0.0, 0.0], 'camera mount rotation about body x y z '
           'applied to the forward-looking camera_optical mount', 'deg'),
-    Param('align_on_start', False, 'align the attitude to the first /imu/data orientation'),
+    Param('align_on_start', False, "align a frame's attitude to the /imu/data orientation of "
+          'its own stamp: the first frame once /imu/data has started (see align_delay)'),
     Param('align_delay', 0.0, 'align_on_start: align at the first frame this long (stamp time) '
           'after the first image, once /imu/data has started, so the IMU estimate has settled',
           's', (0.0, 1e6)),

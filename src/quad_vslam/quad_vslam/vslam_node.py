@@ -142,9 +142,6 @@ class VslamNode(Node):
         else:
             self.get_logger().info(f'camera {msg.width}x{msg.height} '
                                    f'({msg.distortion_model or "no distortion"})')
-        if self.imu_q is not None and self.align_on_start and self.align_delay <= 0.0:
-            self.vslam.reset(self.imu_q)
-            self.aligned = True
         early, self._early = self._early, collections.deque()
         if first and early:
             # Frames that arrived before the first camera info: processed with it (the same
@@ -172,9 +169,6 @@ class VslamNode(Node):
         self.imu_hist.append((qnode.stamp_to_s(msg.header.stamp), q / n))
         if self.first_imu_stamp is None:
             self.first_imu_stamp = self.imu_stamp
-        if (self.align_on_start and not self.aligned and self.vslam is not None
-                and self.align_delay <= 0.0):
-            self._align_on_start()
         self._resolve_alignment()
 
     def _on_imu_raw(self, msg):
@@ -203,10 +197,6 @@ class VslamNode(Node):
         except Exception:
             if rclpy.ok():
                 raise
-
-    def _align_on_start(self):
-        self.vslam.align(self.imu_q)
-        self._aligned_to(self.imu_q)
 
     def _aligned_to(self, q):
         self.aligned = True
@@ -333,7 +323,7 @@ class VslamNode(Node):
         if self.first_frame_stamp is None:
             self.first_frame_stamp = t
         if (self.align_on_start and not self.aligned and self._align_at is None
-                and res.state != slam.LOST and self.align_delay > 0.0
+                and res.state != slam.LOST
                 and self.first_imu_stamp is not None and self.first_imu_stamp <= t
                 and t >= self.first_frame_stamp + self.align_delay):
             # Align this frame to the IMU attitude of its own time (consistent while the
