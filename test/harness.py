@@ -130,6 +130,12 @@ class Collector:
                     return False
                 self._cond.wait(min(left, 0.1))
 
+    def wait_matched(self, count=1, timeout=60.0):
+        """Wait until this subscription has matched `count` publishers: what a publisher
+        sends before the match is lost to it (reliable, volatile), so a flight that must be
+        seen from its start starts after this."""
+        return wait_until(lambda: self.sub.get_publisher_count() >= count, timeout)
+
     def clear(self):
         with self._cond:
             self.msgs.clear()

@@ -64,6 +64,9 @@ def flight(tmp_path_factory):
         ctl = g.start('quad_attitude', 'controller_node', params={
             'use_sim_time': True, 'attitude_source': 'imu',
             'failsafe_disarm_s': FAILSAFE_DISARM_S})
+        # the flight starts once this test's collectors have matched the nodes' publishers
+        # (under load they matched up to 6.6 s into it: the samples before were lost to them)
+        assert all(c.wait_matched() for c in (est, cmds, status)), 'an output never matched'
         sim = g.start('quad_sim', 'sim_node', params={
             'time_mode': 'lockstep', 'rig': 'gimbal', 'camera_enabled': False, 'seed': 3,
             'scenario_file': 'scenario_vision_hold.yaml', 'duration': 40.0,

@@ -37,7 +37,7 @@ SIM = {'time_mode': 'lockstep', 'lockstep_wait_command': True, 'lockstep_vision'
        'vision_delay': 0.02, 'lockstep_timeout': 1.0, 'rig': 'gimbal', 'seed': 1}
 
 
-def _graph(g, sim_params, faults, controller=True):
+def _graph(g, sim_params, faults, controller=True, collectors=()):
     relay = start_relay(g, [{'type': 'image', 'src': '/fault/image_raw',
                              'dst': '/camera/image_raw', 'faults': faults}],
                         ack={'src': '/vslam/status', 'dst': '/fault/vslam_status'})
@@ -60,6 +60,8 @@ def _graph(g, sim_params, faults, controller=True):
     # start once dcm_node (and the controller) subscribe the IMU and this test the ground
     # truth: a reliable message published before the match is lost to it
     start = {'start_subscribers': 2 if controller else 1}
+    # and once this test's collectors of the nodes' outputs have matched their publishers
+    assert all(c.wait_matched() for c in collectors), 'an output was never matched'
     sim = g.start('quad_sim', 'sim_node', params={**SIM, **start, **sim_params},
                   remap={'/camera/image_raw': '/fault/image_raw',
                          '/vslam/status': '/fault/vslam_status'})
@@ -78,7 +80,7 @@ def flight(tmp_path_factory):
                   {'kind': 'black', 'from': BLACK[0], 'to': BLACK[1]},
                   {'kind': 'drift', 'from': SHIFT[0], 'to': SHIFT[1]}]
         sim, procs = _graph(g, {'scenario_file': 'scenario_vision_hold.yaml',
-                                'duration': END}, faults)
+                                'duration': END}, faults, collectors=(poses, vst, cst))
         sim.popen.wait(240.0)
         assert sim.poll() == 0, sim.tail()
         g.assert_running(*procs)
@@ -206,7 +208,7 @@ def test_sudden_large_rotation(tmp_path):
         poses = g.collect('/vslam/pose', PoseStamped, qos=RELIABLE)
         vst = g.collect('/vslam/status', VslamStatus, qos=RELIABLE)
         sim, procs = _graph(g, {'scenario_file': str(scen), 'lockstep_wait_command': False},
-                            [], controller=False)
+                            [], controller=False, collectors=(poses, vst))
         assert wait_sim_time(gt, 6.9, timeout=120.0, proc=sim), sim.tail()
         sim.popen.wait(30.0)
         g.assert_running(*procs)
