@@ -13,6 +13,7 @@ stamp schedule (sim seconds) and answers sim_node's lockstep for the frames it s
 A second, hand-moved flight turns the vehicle by 60 deg in 0.5 s (a sudden large rotation).
 """
 import os
+import re
 import sys
 
 from geometry_msgs.msg import PoseStamped
@@ -34,7 +35,10 @@ END = 16.0
 TRACKING, LOST = VslamStatus.TRACKING, VslamStatus.LOST
 
 SIM = {'time_mode': 'lockstep', 'lockstep_wait_command': True, 'lockstep_vision': True,
-       'vision_delay': 0.02, 'lockstep_timeout': 1.0, 'rig': 'gimbal', 'seed': 1}
+       'vision_delay': 0.02, 'lockstep_timeout': 5.0, 'rig': 'gimbal', 'seed': 1}
+# (a timed-out wait changes the flight: in a fresh-clone CI run the first frame's /vslam/status
+# never came, 3 timeouts, and the error after LOST was 3.19 deg instead of this flight's 2.54;
+# the frame had been published before the relay listened, which sim_node now waits for)
 
 
 def _graph(g, sim_params, faults, controller=True, collectors=()):
@@ -144,6 +148,9 @@ def test_camera_covered_all_features_lost(flight):
     t_track = first_after(vst, BLACK[1], lambda s: s.state == TRACKING)
     assert t_track is not None and t_track - BLACK[1] < 1.0
     t, err = _vision_err(flight, BLACK[1] + 0.5, SHIFT[0])
+    # the figure is that of the lockstep flight only if no wait of the sim timed out
+    timeouts = re.search(r'lockstep timeouts=(\d+)', flight['logs']['sim'])
+    assert timeouts and timeouts.group(1) == '0', flight['logs']['sim'][-2000:]
     print(f'camera covered: LOST {t_lost - BLACK[0]:.3f} s after the first black frame, '
           f'tracking {t_track - BLACK[1]:.3f} s after the camera cleared, roll/pitch error '
           f'afterwards max {err[:, :2].max():.2f} deg')

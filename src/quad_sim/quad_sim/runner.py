@@ -22,7 +22,8 @@ sample to `sink` (the node: it converts and publishes) and decides everything in
   `on_status(t_frame)` (/vslam/status); a missing one is counted in `timeouts`,
   `vision_timeouts` and `last_vision_timeout_ns` and warned once.
 - Start: the publishers a wait needs (sink.publishers(topic)) and `start_subscribers` on
-  /imu/data_raw (and one on /sim/ground_truth, sink.subscribers(topic)) are awaited up to
+  /imu/data_raw (and one on /sim/ground_truth, with wait_vision one on /camera/image_raw;
+  sink.subscribers(topic)) are awaited up to
   `start_wait` wall seconds.
 - End: at `duration` (sim seconds, 0 = never) the last /clock and the counters with
   finished = true go out; with on_duration 'exit' the loop lingers `exit_linger` wall seconds
@@ -293,8 +294,14 @@ class SimRunner:
                                f'{cfg.start_wait} s; starting anyway')
         # Subscribers that must see the very first sample (the estimators and a recorder):
         # start_subscribers on /imu/data_raw, and then at least one on /sim/ground_truth.
+        # With lockstep_vision, also one on /camera/image_raw: a frame published before the
+        # vision pipeline listens is lost, and the wait for its /vslam/status times out (a
+        # wall-time event that changes the flight).
         need = cfg.start_subscribers
-        for topic, n in (('/imu/data_raw', need), ('/sim/ground_truth', min(need, 1))):
+        waits = [('/imu/data_raw', need), ('/sim/ground_truth', min(need, 1))]
+        if self.wait_vision:
+            waits.append(('/camera/image_raw', 1))
+        for topic, n in waits:
             while (sink.subscribers(topic) < n and time.monotonic() < deadline
                    and not self.stopping.is_set()):
                 time.sleep(0.02)

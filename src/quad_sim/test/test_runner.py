@@ -25,8 +25,9 @@ def make_sim(camera=False, seed=0):
 class Sink:
     """Records what the runner publishes; on_imu / on_frame(sink, ...) play the peers."""
 
-    def __init__(self, on_imu=None, on_frame=None, publishers=1):
+    def __init__(self, on_imu=None, on_frame=None, publishers=1, camera_subscribers=1):
         self.on_imu, self.on_frame, self.n_publishers = on_imu, on_frame, publishers
+        self.n_camera_subscribers = camera_subscribers      # the vision peer listens
         self.runner = None
         self.clock, self.imu, self.frames, self.gt, self.diags = [], [], [], [], []
         self.counts = dict.fromkeys(('mag', 'baro', 'rc'), 0)
@@ -66,7 +67,7 @@ class Sink:
         return self.n_publishers
 
     def subscribers(self, topic):
-        return 0
+        return self.n_camera_subscribers if topic == '/camera/image_raw' else 0
 
     def info(self, text):
         self.infos.append(text)
@@ -258,6 +259,24 @@ def test_vision_wait_times_out_once_at_frame_plus_delay():
     assert st['last_vision_timeout_ns'] == sink.frames[skip]
     ft = next(k for k in range(300) if T0 + sim.tick_ns(k) == sink.frames[skip])
     assert ('lockstep:vision', ft + 60) in sink.warnings     # waited at t_frame + delay
+
+
+def test_vision_wait_starts_once_the_camera_has_a_subscriber():
+    """lockstep_vision: the first frame waits for a /camera/image_raw subscriber (up to
+    start_wait), since a frame nobody receives gets no /vslam/status and its wait times out."""
+    sim = make_sim(camera=True)
+    sink = Sink(on_frame=lambda sink, ns: sink.runner.on_status(ns), camera_subscribers=0)
+    t0 = time.monotonic()
+    r = runner_for(sink, sim, duration=0.05, lockstep=True, wait_command=False,
+                   wait_vision=True, vision_delay=0.05, timeout=0.05, start_wait=0.3)
+    r.run()
+    assert time.monotonic() - t0 >= 0.3
+    assert any(k == 'start:subs/camera/image_raw' for k, _ in sink.warnings), sink.warnings
+    sink = Sink(on_frame=lambda sink, ns: sink.runner.on_status(ns))    # one listens
+    r = runner_for(sink, make_sim(camera=True), duration=0.05, lockstep=True, wait_command=False,
+                   wait_vision=True, vision_delay=0.05, timeout=0.05, start_wait=0.3)
+    r.run()
+    assert not any(k.startswith('start:subs') for k, _ in sink.warnings), sink.warnings
 
 
 def test_duration_end_publishes_the_last_clock_and_finished_counters():
