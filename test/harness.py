@@ -251,9 +251,8 @@ class RosGraph:
                 self.failures.append(f'{proc.name} did not exit within {timeout}s of '
                                      f'{signal.Signals(sig).name}; killed\n{proc.tail()}')
         code = proc.popen.returncode
-        if not proc.killed and expect_code == 0 and netns.teardown_hung(code, proc.output()):
-            netns.report_teardown_hung(proc.name, proc.output())
-        elif not proc.killed and expect_code is not None and code != expect_code:
+        if not proc.killed and expect_code is not None and code != expect_code and not (
+                expect_code == 0 and netns.reported_teardown_hung(proc.name, code, proc.output)):
             self.failures.append(f'{proc.name} exited with {code}\n{proc.tail()}')
         self._check_group_gone(proc)
         return code

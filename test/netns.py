@@ -115,12 +115,20 @@ def _teardown_dump(output):
     return None if m is None else output[m.end():]
 
 
-def report_teardown_hung(name, output):
-    """A pytest warning (visible in the summary, not a failure) with the hung stack."""
+def reported_teardown_hung(name, code, output):
+    """If the process ended through the teardown watchdog (teardown_hung), a pytest warning
+    with the hung stack (visible in the summary, not a failure) and True. `output` returns the
+    process's output; it is read only for the watchdog's exit code."""
+    if code != TEARDOWN_HUNG_EXIT:
+        return False
+    text = output()
+    if not teardown_hung(code, text):
+        return False
     import warnings
-    dump = _teardown_dump(output) or ''
     warnings.warn(f'{name}: rclpy teardown (Node.destroy_node) hung after SIGINT; ended by '
-                  f'its teardown watchdog:{dump[:3000]}', RuntimeWarning, stacklevel=2)
+                  f'its teardown watchdog:{_teardown_dump(text)[:3000]}', RuntimeWarning,
+                  stacklevel=3)
+    return True
 
 
 class Proc:
@@ -264,9 +272,9 @@ class HostPair:
                                  f'{proc.tail()}')
             return proc.popen.returncode
         code = proc.popen.returncode
-        if expect_code == 0 and teardown_hung(code, proc.tail(400)):
-            report_teardown_hung(proc.name, proc.tail(400))
-        elif expect_code is not None and code != expect_code:
+        if expect_code is not None and code != expect_code and not (
+                expect_code == 0 and reported_teardown_hung(proc.name, code,
+                                                            lambda: proc.tail(400))):
             self.failures.append(f'{proc.name} exited with {code}\n{proc.tail()}')
         return code
 

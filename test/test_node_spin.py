@@ -9,6 +9,7 @@ import time
 
 from harness import RosGraph, wait_until
 import netns
+import pytest
 from quad_common import node as qnode
 import rclpy
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -187,4 +188,7 @@ def test_run_ends_a_hung_teardown(tmp_path):
     assert 'Timeout (0:00:05)!' in err and 'in destroy_node' in err, err
     assert netns.teardown_hung(proc.returncode, err)
     assert not netns.teardown_hung(0, err) and not netns.teardown_hung(1, 'Traceback ...')
+    with pytest.warns(RuntimeWarning, match='ended by its teardown watchdog'):
+        assert netns.reported_teardown_hung('hanging', proc.returncode, lambda: err)
+    assert not netns.reported_teardown_hung('hanging', 0, lambda: 1 / 0)   # output not read
     assert qnode.TEARDOWN_S <= took < qnode.TEARDOWN_S + 25.0, took
