@@ -9,7 +9,11 @@ Logs (quad_attitude.imu_log format, FLU body / ENU world):
 * rig / rigc / free: quad_sim's stand (gimbal, hand-moved; rigc = calibrated accelerometer)
   and free-flight logs of bench_attitude.py (seeds 0..2, 60 s, with magnetometer);
 * gen: stand logs of an independent generator, ahrs.Sensors (NED/FRD, with magnetometer;
-  seeds 0..2, 60 s; generator_logs), converted by imu_log.from_ned_frd;
+  seeds 0..19, 60 s; generator_logs), converted by imu_log.from_ned_frd. More seeds than
+  the quad_sim logs: its errors are hundredths of a degree and the yaw part wanders by seed
+  (one seed's total ranges 0.07-0.15 deg for one filter), so a mean of 3 cannot order the
+  filters; each filter's mean is printed with its standard error over the seeds, and our
+  default's paired difference to the best peer (same seeds) with its standard error;
 * any file given with ``--log PATH`` (EuRoC folder, rosbag2 with /imu/data_raw, .npz, .csv).
 
 Start and scores: the convention of quad_attitude.imu_log, shared with bench_attitude.py (so
@@ -30,6 +34,7 @@ EuRoC log in issue 13), ahrs Madgwick (default, and beta 0.15), imufusion (defau
 gain 3); they use their 9-axis update where a magnetometer sample exists, else 6-axis.
 
 Run:  python bench/bench_attitude_real.py [--log PATH ...] [--no-sim] [--seeds 3]
+      [--gen-seeds 20]
 Writes out/bench/bench_attitude_real.json.
 """
 import argparse
@@ -276,7 +281,8 @@ def main():
     ap.add_argument('--log', action='append', default=[], help='extra log file / folder')
     ap.add_argument('--no-sim', action='store_true',
                     help='skip the quad_sim and generator logs')
-    ap.add_argument('--seeds', type=int, default=3)
+    ap.add_argument('--seeds', type=int, default=3, help='quad_sim logs per kind')
+    ap.add_argument('--gen-seeds', type=int, default=20, help='generator logs')
     ap.add_argument('--duration', type=float, default=60.0)
     args = ap.parse_args()
     t_start = time.time()
@@ -290,8 +296,8 @@ def main():
         groups[lg.name] = [lg]
     if not args.no_sim:
         groups.update(sim_logs(list(range(args.seeds)), args.duration))
-        groups['gen'] = generator_logs(list(range(args.seeds)), args.duration)
-    results = {}
+        groups['gen'] = generator_logs(list(range(args.gen_seeds)), args.duration)
+    results, per_log = {}, {}
     for gname, logs in groups.items():
         for fname, fn, params in FILTERS:
             rs = []
@@ -304,10 +310,15 @@ def main():
                 rs.append(res)
             if rs:
                 results[(gname, fname)] = {k: float(np.mean([r[k] for r in rs])) for k in rs[0]}
+                head = np.array([r.get('total_deg', r['tilt_rms_deg']) for r in rs])
+                per_log[(gname, fname)] = head
+                results[(gname, fname)]['headline_se'] = \
+                    float(head.std(ddof=1) / math.sqrt(len(head))) if len(head) > 1 else 0.0
     hdr = (f'{"log":10} {"filter":22} {"tilt":>6} {"ratio":>6} {"total":>6} {"ratio":>6} '
-           f'{"maxtilt":>7} {"samples/s":>10} {"ours/it":>7}')
+           f'{"+-se":>6} {"maxtilt":>7} {"samples/s":>10} {"ours/it":>7}')
     print('\nRMS errors [deg] after the first 5 s (sim logs: mean over seeds); ratio = '
-          'filter / our default on the same log, same run')
+          'filter / our default on the same log, same run; +-se: standard error over the '
+          'seeds of total (tilt without magnetometer)')
     print(hdr)
     print('-' * len(hdr))
     for (gname, fname), r in results.items():
@@ -315,8 +326,23 @@ def main():
         tot = r.get('total_deg')
         tot_s = f'{tot:6.3f} {tot / o["total_deg"]:6.2f}' if tot is not None else ' ' * 13
         print(f'{gname:10} {fname:22} {r["tilt_rms_deg"]:6.3f} '
-              f'{r["tilt_rms_deg"] / o["tilt_rms_deg"]:6.2f} {tot_s} {r["tilt_max_deg"]:7.2f} '
+              f'{r["tilt_rms_deg"] / o["tilt_rms_deg"]:6.2f} {tot_s} {r["headline_se"]:6.3f} '
+              f'{r["tilt_max_deg"]:7.2f} '
               f'{r["samples_per_s"]:10.0f} {o["samples_per_s"] / r["samples_per_s"]:7.1f}')
+    paired = {}
+    print('\nour default - the best peer (lowest mean), paired over the same logs, mean +- '
+          'standard error [deg]:')
+    for gname in groups:
+        peers = [(results[(g, f)].get('total_deg', results[(g, f)]['tilt_rms_deg']), f)
+                 for (g, f) in results if g == gname and not f.startswith('dcm')]
+        if not peers:
+            continue
+        best = min(peers)[1]
+        d = per_log[(gname, OURS)] - per_log[(gname, best)]
+        se = float(d.std(ddof=1) / math.sqrt(len(d))) if len(d) > 1 else float('nan')
+        paired[gname] = {'best_peer': best, 'diff_deg': float(d.mean()), 'se_deg': se,
+                         'logs': len(d)}
+        print(f'  {gname:10} vs {best:22} {d.mean():+.4f} +- {se:.4f} ({len(d)} logs)')
     speed_logs = [next(iter(groups.values()))[0].crop(0.0, 20.0)]
     if 'rig' in groups and speed_logs[0].mag is None:
         speed_logs.append(groups['rig'][0].crop(0.0, 20.0))
@@ -337,6 +363,7 @@ def main():
             for k, v in c.items()))
     out = {'skip_s': SKIP_S, 'results': [{'log': g, 'filter': f, **r}
                                          for (g, f), r in results.items()],
+           'paired_vs_best_peer': paired,
            'causes': cause, 'samples_per_s_best_of_5': sps, 'wall_s': time.time() - t_start}
     path = ROOT / 'out' / 'bench' / 'bench_attitude_real.json'
     path.parent.mkdir(parents=True, exist_ok=True)

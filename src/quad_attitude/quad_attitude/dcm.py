@@ -92,7 +92,16 @@ class DcmParams:
     #      <= align_limit): the measured direction is corrected to u + delta x u and delta
     #      adapts with -k_align w (omega x e_rp) / (1 + J / align_info_half), observable once
     #      the vehicle rotates; J = integral of w |omega|^2 dt, the trusted excitation seen so
-    #      far: a constant is learned fast at first, then averaged ever more finely.
+    #      far: a constant is learned fast at first, then averaged ever more finely. Each
+    #      axis is applied in proportion to its significance, delta_i^2 / (delta_i^2 +
+    #      align_significance V_i), V_i the sum of the squared increments of delta_i (the
+    #      variance the estimate would have if they were noise alone): an aligned sensor's
+    #      estimate, a random walk, is not applied, a real misalignment (the increments add
+    #      up coherently, delta_i^2 >> V_i) is;
+    #   5. each measurement is compared with the attitude at its own time: e_rp and the
+    #      magnetometer error use R (I + S(omega dt)), the gyro-propagated attitude at the
+    #      sample's stamp (the thesis compares it with the attitude one sample earlier, an
+    #      error of omega dt that the P gain then follows).
     # 'thesis': eq. 3.32-3.49 as before (fixed PI gains, per-sample magnitude weight).
     mode: str = 'robust'
     startup_time: float = 3.0      # start-up phase length [s] (0 = none)
@@ -107,6 +116,8 @@ class DcmParams:
     align_info_half: float = 0.2   # excitation J at which that gain has halved, 0 = constant
     #                                gain [rad^2/s]
     align_limit: float = 0.05      # max accelerometer misalignment estimate per axis [rad]
+    align_significance: float = 9.0  # delta_i^2 / V_i at which half of it is applied, 0 =
+    #                                  all of it [-]
 
     def __post_init__(self):
         # constants of update's fast paths, derived once (attributes, not dataclass fields)
@@ -127,7 +138,8 @@ def _fast_constants(p):
                 1.0 / p.ki_rate_band, -p.k_align, float(p.align_limit), -p.align_limit,
                 bool(p.use_mag), float(p.kp_yaw), math.cos(dec), math.sin(dec),
                 float(p.integral_limit), -p.integral_limit, bool(p.second_order),
-                1.0 / p.align_info_half if p.align_info_half > 0.0 else 0.0)
+                1.0 / p.align_info_half if p.align_info_half > 0.0 else 0.0,
+                float(p.align_significance))
     except (ArithmeticError, TypeError, ValueError):
         return None
 
@@ -169,10 +181,19 @@ class DcmState(NamedTuple):
     align: tuple = (0.0, 0.0, 0.0)  # accelerometer misalignment estimate (small rotation) [rad]
     err_mean: tuple = (0.0, 0.0, 0.0)  # low-passed e_rp [rad]
     align_j: float = 0.0         # excitation J of the misalignment gain (DcmParams) [rad^2/s]
+    align_var: tuple = (0.0, 0.0, 0.0)  # sum of the squared increments of align [rad^2]
 
 
 def _norm3(x, y, z):
     return math.sqrt(x * x + y * y + z * z)
+
+
+def _significant(d, v, sig):
+    """An estimate d with noise variance bound v, applied in proportion to its significance:
+    d * d^2 / (d^2 + sig v) (robust addition 4)."""
+    d2 = d * d
+    den = d2 + sig * v
+    return d * d2 / den if den > 0.0 else 0.0
 
 
 def initial_state(accel: Sequence[float], mag: Optional[Sequence[float]] = None,
@@ -265,9 +286,10 @@ def update(state: DcmState, gyro: Sequence[float], accel: Sequence[float],
             return _update_thesis(state, gyro, accel, mag, dt, params)
         return _update_robust(state, gyro, accel, mag, dt, params)
     (inv_g, inv_band, tau, inv_tau, t_start, c_vib, c_err, kp_min, dkp, ki_rp, ki_yaw,
-     inv_rate, nk_align, la, nla, use_mag, kp_yaw, cdec, sdec, lim, nlim, second, inv_half) = k
+     inv_rate, nk_align, la, nla, use_mag, kp_yaw, cdec, sdec, lim, nlim, second, inv_half,
+     sig) = k
     ((r00, r01, r02, r10, r11, r12, r20, r21, r22), (oix, oiy, oiz), _, _, _, t, vib, err, glp,
-     still_sum, still_n, (dlx, dly, dlz), (mx_, my_, mz_), aj) = state
+     still_sum, still_n, (dlx, dly, dlz), (mx_, my_, mz_), aj, (vax, vay, vaz)) = state
     gx, gy, gz = gyro
     ax, ay, az = accel
     t += dt
@@ -280,15 +302,23 @@ def update(state: DcmState, gyro: Sequence[float], accel: Sequence[float],
         wm = 1.0 - dev * inv_band
     if wm < 0.0:
         wm = 0.0
-    # e_rp = (u + delta x u) x r_z, u = a / |a|
+    # r_z at this sample's time: the row of R (I + S(q)), q = (gyro - bias) dt: r + r x q
+    qx, qy, qz = (gx + oix) * dt, (gy + oiy) * dt, (gz + oiz) * dt
+    c20, c21, c22 = r20 + r21 * qz - r22 * qy, r21 + r22 * qx - r20 * qz, r22 + r20 * qy - r21 * qx
+    # e_rp = (u + d x u) x r_z, u = a / |a|, d the significant part of delta
     if an > 1e-6:
         ia = 1.0 / an
-        vx = (ax + dly * az - dlz * ay) * ia
-        vy = (ay + dlz * ax - dlx * az) * ia
-        vz = (az + dlx * ay - dly * ax) * ia
-        ex = vy * r22 - vz * r21
-        ey = vz * r20 - vx * r22
-        ez = vx * r21 - vy * r20
+        if sig != 0.0:
+            bx, by, bz = _significant(dlx, vax, sig), _significant(dly, vay, sig), \
+                _significant(dlz, vaz, sig)
+        else:
+            bx, by, bz = dlx, dly, dlz
+        vx = (ax + by * az - bz * ay) * ia
+        vy = (ay + bz * ax - bx * az) * ia
+        vz = (az + bx * ay - by * ax) * ia
+        ex = vy * c22 - vz * c21
+        ey = vz * c20 - vx * c22
+        ez = vx * c21 - vy * c20
     else:
         ex = ey = ez = 0.0
     # trust statistics
@@ -311,9 +341,14 @@ def update(state: DcmState, gyro: Sequence[float], accel: Sequence[float],
         if nk_align != 0.0:
             aj += w * (wx * wx + wy * wy + wz * wz) * dt
             ka = nk_align * w * dt / (1.0 + aj * inv_half)
-            dlx += ka * (wy * ez - wz * ey)
-            dly += ka * (wz * ex - wx * ez)
-            dlz += ka * (wx * ey - wy * ex)
+            cx, cy = ka * (wy * ez - wz * ey), ka * (wz * ex - wx * ez)
+            cz = ka * (wx * ey - wy * ex)
+            dlx += cx
+            dly += cy
+            dlz += cz
+            vax += cx * cx
+            vay += cy * cy
+            vaz += cz * cz
             if dlx > la:
                 dlx = la
             elif dlx < nla:
@@ -345,18 +380,21 @@ def update(state: DcmState, gyro: Sequence[float], accel: Sequence[float],
     px, py, pz = kp_e * ex, kp_e * ey, kp_e * ez
     if use_mag and mag is not None:
         mx, my, mz = mag
-        hx = r00 * mx + r01 * my + r02 * mz
-        hy = r10 * mx + r11 * my + r12 * mz
+        # the field in world x, y by the rows of R (I + S(q)), as r_z above
+        hx = (r00 + r01 * qz - r02 * qy) * mx + (r01 + r02 * qx - r00 * qz) * my + \
+            (r02 + r00 * qy - r01 * qx) * mz
+        hy = (r10 + r11 * qz - r12 * qy) * mx + (r11 + r12 * qx - r10 * qz) * my + \
+            (r12 + r10 * qy - r11 * qx) * mz
         hn = _sqrt(hx * hx + hy * hy)
         if hn > 0.0:
             e_w = (hx * cdec - hy * sdec) / hn
             kpy, kiy = kp_yaw * e_w, kiy * e_w * dt
-            px += kpy * r20
-            py += kpy * r21
-            pz += kpy * r22
-            oix += kiy * r20
-            oiy += kiy * r21
-            oiz += kiy * r22
+            px += kpy * c20
+            py += kpy * c21
+            pz += kpy * c22
+            oix += kiy * c20
+            oiy += kiy * c21
+            oiz += kiy * c22
     if oix > lim:
         oix = lim
     elif oix < nlim:
@@ -375,7 +413,7 @@ def update(state: DcmState, gyro: Sequence[float], accel: Sequence[float],
         return _new(DcmState, (_propagate(r00, r01, r02, r10, r11, r12, r20, r21, r22, dx, dy,
                                           dz, False), (oix, oiy, oiz), (ax, ay, az),
                                (wx, wy, wz), w, t, vib, err, glp, still_sum, still_n,
-                               (dlx, dly, dlz), (mx_, my_, mz_), aj))
+                               (dlx, dly, dlz), (mx_, my_, mz_), aj, (vax, vay, vaz)))
     # Kinematics: R <- R M, M = I + S(d) + S(d)^2/2 (S^2 = d d^T - |d|^2 I); rows X, Y only.
     hx, hy = 0.5 * dx, 0.5 * dy
     pxx, pyy, pzz = hx * dx, hy * dy, 0.5 * dz * dz
@@ -400,7 +438,7 @@ def update(state: DcmState, gyro: Sequence[float], accel: Sequence[float],
     e = 1.5 - 0.5 * (z0 * z0 + z1 * z1 + z2 * z2)
     return _new(DcmState, ((x0, x1, x2, y0, y1, y2, e * z0, e * z1, e * z2), (oix, oiy, oiz),
                            (ax, ay, az), (wx, wy, wz), w, t, vib, err, glp, still_sum, still_n,
-                           (dlx, dly, dlz), (mx_, my_, mz_), aj))
+                           (dlx, dly, dlz), (mx_, my_, mz_), aj, (vax, vay, vaz)))
 
 
 def _thesis_fast(state, gyro, accel, mag, dt, k):
@@ -640,17 +678,32 @@ def _update_robust(state, gyro, accel, mag, dt, params):
     # magnitude weight of the thesis (free fall, gross accelerations)
     wm = 1.0 - abs(dev) / p.accel_weight_band
     wm = 0.0 if wm < 0.0 else (1.0 if wm > 1.0 else wm)
+    # Addition 5: each measurement is compared with the attitude at its own time, the
+    # gyro-propagated R (I + S(q)), q = (gyro - bias) dt (rows r -> r + r x q); the thesis
+    # compares it with R, the attitude one sample earlier.
+    qx, qy, qz = (gx + oix) * dt, (gy + oiy) * dt, (gz + oiz) * dt
+    c00, c01, c02 = r00 + r01 * qz - r02 * qy, r01 + r02 * qx - r00 * qz, r02 + r00 * qy - r01 * qx
+    c10, c11, c12 = r10 + r11 * qz - r12 * qy, r11 + r12 * qx - r10 * qz, r12 + r10 * qy - r11 * qx
+    c20, c21, c22 = r20 + r21 * qz - r22 * qy, r21 + r22 * qx - r20 * qz, r22 + r20 * qy - r21 * qx
     # Roll/pitch error e_rp = a_hat x r_z (as in the thesis mode), body frame.
     ex = ey = ez = 0.0
     dlx, dly, dlz = state.align
+    vax, vay, vaz = state.align_var
     aj = state.align_j
     if an > 1e-6:
         ux, uy, uz = ax / an, ay / an, az / an
-        # misalignment-corrected direction u + delta x u
-        ux, uy, uz = ux + dly * uz - dlz * uy, uy + dlz * ux - dlx * uz, uz + dlx * uy - dly * ux
-        ex = uy * r22 - uz * r21
-        ey = uz * r20 - ux * r22
-        ez = ux * r21 - uy * r20
+        # misalignment-corrected direction u + d x u, d the significant part of delta
+        # (addition 4: sum of squared increments V, a noise-driven walk's variance)
+        if p.align_significance != 0.0:
+            bx = _significant(dlx, vax, p.align_significance)
+            by = _significant(dly, vay, p.align_significance)
+            bz = _significant(dlz, vaz, p.align_significance)
+        else:
+            bx, by, bz = dlx, dly, dlz
+        ux, uy, uz = ux + by * uz - bz * uy, uy + bz * ux - bx * uz, uz + bx * uy - by * ux
+        ex = uy * c22 - uz * c21
+        ey = uz * c20 - ux * c22
+        ez = ux * c21 - uy * c20
     al = dt / p.trust_tau if dt < p.trust_tau else 1.0
     vib = state.vib + al * (dev * dev - state.vib)
     # disagreement = the fluctuating part of e_rp (about its low-passed mean): a steady
@@ -718,9 +771,10 @@ def _update_robust(state, gyro, accel, mag, dt, params):
             if p.align_info_half > 0.0:
                 ka /= 1.0 + aj * (1.0 / p.align_info_half)
             la = p.align_limit
-            dlx += ka * (wy * ez - wz * ey)
-            dly += ka * (wz * ex - wx * ez)
-            dlz += ka * (wx * ey - wy * ex)
+            cx, cy = ka * (wy * ez - wz * ey), ka * (wz * ex - wx * ez)
+            cz = ka * (wx * ey - wy * ex)
+            dlx, dly, dlz = dlx + cx, dly + cy, dlz + cz
+            vax, vay, vaz = vax + cx * cx, vay + cy * cy, vaz + cz * cz
             dlx = la if dlx > la else (-la if dlx < -la else dlx)
             dly = la if dly > la else (-la if dly < -la else dly)
             dlz = la if dlz > la else (-la if dlz < -la else dlz)
@@ -736,22 +790,23 @@ def _update_robust(state, gyro, accel, mag, dt, params):
     px, py, pz = kp_e * ex, kp_e * ey, kp_e * ez
     ix, iy, iz = ki_e * ex, ki_e * ey, ki_e * ez
 
-    # Yaw error from the tilt-compensated magnetometer (as in the thesis mode).
+    # Yaw error from the tilt-compensated magnetometer (as in the thesis mode), at the
+    # sample's time (addition 5).
     if mag is not None and p.use_mag:
         mx, my, mz = mag
-        hx = r00 * mx + r01 * my + r02 * mz
-        hy = r10 * mx + r11 * my + r12 * mz
+        hx = c00 * mx + c01 * my + c02 * mz
+        hy = c10 * mx + c11 * my + c12 * mz
         hn = math.sqrt(hx * hx + hy * hy)
         if hn > 0.0:
             dec = p.declination
             e_w = (hx * math.cos(dec) - hy * math.sin(dec)) / hn
             kpy, kiy = p.kp_yaw * e_w, kiy * e_w
-            px += kpy * r20
-            py += kpy * r21
-            pz += kpy * r22
-            ix += kiy * r20
-            iy += kiy * r21
-            iz += kiy * r22
+            px += kpy * c20
+            py += kpy * c21
+            pz += kpy * c22
+            ix += kiy * c20
+            iy += kiy * c21
+            iz += kiy * c22
 
     lim = p.integral_limit
     oix += ix * dt
@@ -766,7 +821,7 @@ def _update_robust(state, gyro, accel, mag, dt, params):
         (wx + px) * dt, (wy + py) * dt, (wz + pz) * dt, p.second_order)
     return DcmState((x0, x1, x2, y0, y1, y2, z0, z1, z2), (oix, oiy, oiz), (ax, ay, az),
                     (wx, wy, wz), w, t, vib, err, glp, still_sum, still_n, (dlx, dly, dlz),
-                    (mx_, my_, mz_), aj)
+                    (mx_, my_, mz_), aj, (vax, vay, vaz))
 
 
 # -- input checks -------------------------------------------------------------------------

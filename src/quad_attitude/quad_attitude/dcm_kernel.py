@@ -11,7 +11,8 @@ costs its dispatch (~0.5 us). test_dcm_fast.py checks it against ``dcm._update_r
 
 Layout of ``s`` (float64, SIZE): R row-major [0:9], omega_I [9:12], last accel [12:15],
 omega [15:18], w [18], t [19], vib [20], err [21], gyro_lp [22:25], gyro_lp set (0/1) [25],
-still_sum [26:39], still_n [39], align [40:43], err_mean [43:46], align_j [46].
+still_sum [26:39], still_n [39], align [40:43], err_mean [43:46], align_j [46],
+align_var [47:50].
 """
 import math
 
@@ -22,9 +23,9 @@ try:
 except ImportError:          # the pure path runs (dcm.DcmFilter)
     numba = None
 
-R, OI, ACC, OMEGA, W, T, VIB, ERR, GLP, GLP_SET, STILL, STILL_N, ALIGN, EMEAN, AJ = (
-    0, 9, 12, 15, 18, 19, 20, 21, 22, 25, 26, 39, 40, 43, 46)
-SIZE = 47
+R, OI, ACC, OMEGA, W, T, VIB, ERR, GLP, GLP_SET, STILL, STILL_N, ALIGN, EMEAN, AJ, AVAR = (
+    0, 9, 12, 15, 18, 19, 20, 21, 22, 25, 26, 39, 40, 43, 46, 47)
+SIZE = 50
 STILL_TAU = 0.1         # = dcm.STILL_TAU [s]
 STILL_MIN = 40          # = dcm.STILL_MIN [-]
 STILL_BLOCK = 0.25      # = dcm.STILL_BLOCK [s]
@@ -41,6 +42,7 @@ def pack(state) -> np.ndarray:
     s[STILL_N] = state.still_n
     s[ALIGN:AJ] = state.align + state.err_mean
     s[AJ] = state.align_j
+    s[AVAR:SIZE] = state.align_var
     return s
 
 
@@ -50,7 +52,7 @@ def fields(s):
     return (tuple(v[R:OI]), tuple(v[OI:ACC]), tuple(v[ACC:OMEGA]), tuple(v[OMEGA:W]), v[W],
             v[T], v[VIB], v[ERR], tuple(v[GLP:GLP_SET]) if v[GLP_SET] else None,
             tuple(v[STILL:STILL_N]), int(v[STILL_N]), tuple(v[ALIGN:EMEAN]),
-            tuple(v[EMEAN:AJ]), v[AJ])
+            tuple(v[EMEAN:AJ]), v[AJ], tuple(v[AVAR:SIZE]))
 
 
 def _clamp(v, lo, hi):
@@ -102,14 +104,25 @@ def _startup_average(s, gx, gy, gz, dev, dt, t, still_rate):
     return False
 
 
+def _significant(d, v, sig):
+    """d * d^2 / (d^2 + sig v), 0 if both are 0 (dcm._significant)."""
+    d2 = d * d
+    den = d2 + sig * v
+    return d * d2 / den if den > 0.0 else 0.0
+
+
 def _step(s, k, gx, gy, gz, ax, ay, az, mx, my, mz, has_mag, dt):
     inv_g, inv_band, tau, inv_tau, t_start, c_vib, c_err = k[0], k[1], k[2], k[3], k[4], k[5], \
         k[6]
     kp_min, dkp, ki_rp, ki_yaw, inv_rate, nk_align, la = k[7], k[8], k[9], k[10], k[11], \
         k[12], k[13]
-    lim = k[19]
-    r20, r21, r22 = s[6], s[7], s[8]
+    lim, sig = k[19], k[23]
     oix, oiy, oiz = s[OI], s[OI + 1], s[OI + 2]
+    # r_z at the sample's time: the row of R (I + S(q)), q = (gyro - bias) dt: r + r x q
+    qx, qy, qz = (gx + oix) * dt, (gy + oiy) * dt, (gz + oiz) * dt
+    r20 = s[6] + s[7] * qz - s[8] * qy
+    r21 = s[7] + s[8] * qx - s[6] * qz
+    r22 = s[8] + s[6] * qy - s[7] * qx
     dlx, dly, dlz = s[ALIGN], s[ALIGN + 1], s[ALIGN + 2]
     t = s[T] + dt
     an = math.sqrt(ax * ax + ay * ay + az * az)
@@ -117,11 +130,17 @@ def _step(s, k, gx, gy, gz, ax, ay, az, mx, my, mz, has_mag, dt):
     wm = 1.0 + dev * inv_band if dev < 0.0 else 1.0 - dev * inv_band
     if wm < 0.0:
         wm = 0.0
-    if an > 1e-6:       # e_rp = (u + delta x u) x r_z, u = a / |a|
+    if an > 1e-6:       # e_rp = (u + d x u) x r_z, u = a / |a|, d: delta's significant part
         ia = 1.0 / an
-        vx = (ax + dly * az - dlz * ay) * ia
-        vy = (ay + dlz * ax - dlx * az) * ia
-        vz = (az + dlx * ay - dly * ax) * ia
+        if sig != 0.0:
+            bx = _significant(dlx, s[AVAR], sig)
+            by = _significant(dly, s[AVAR + 1], sig)
+            bz = _significant(dlz, s[AVAR + 2], sig)
+        else:
+            bx, by, bz = dlx, dly, dlz
+        vx = (ax + by * az - bz * ay) * ia
+        vy = (ay + bz * ax - bx * az) * ia
+        vz = (az + bx * ay - by * ax) * ia
         ex = vy * r22 - vz * r21
         ey = vz * r20 - vx * r22
         ez = vx * r21 - vy * r20
@@ -146,9 +165,14 @@ def _step(s, k, gx, gy, gz, ax, ay, az, mx, my, mz, has_mag, dt):
         if nk_align != 0.0:
             s[AJ] += w * (wx * wx + wy * wy + wz * wz) * dt
             ka = nk_align * w * dt / (1.0 + s[AJ] * k[22])
-            dlx = _clamp(dlx + ka * (wy * ez - wz * ey), -la, la)
-            dly = _clamp(dly + ka * (wz * ex - wx * ez), -la, la)
-            dlz = _clamp(dlz + ka * (wx * ey - wy * ex), -la, la)
+            cx, cy = ka * (wy * ez - wz * ey), ka * (wz * ex - wx * ez)
+            cz = ka * (wx * ey - wy * ex)
+            dlx = _clamp(dlx + cx, -la, la)
+            dly = _clamp(dly + cy, -la, la)
+            dlz = _clamp(dlz + cz, -la, la)
+            s[AVAR] += cx * cx
+            s[AVAR + 1] += cy * cy
+            s[AVAR + 2] += cz * cz
         if s[STILL_N] == 0.0:    # start-up over with the average still open: it is the bias
             _startup_bias(s, lim)
             oix, oiy, oiz = s[OI], s[OI + 1], s[OI + 2]
@@ -158,16 +182,19 @@ def _step(s, k, gx, gy, gz, ax, ay, az, mx, my, mz, has_mag, dt):
         oiy += ki_e * ey
         oiz += ki_e * ez
     else:               # start-up: fast P gain, no integral, the still gyro averaged
-        kp_e, w, kiy = k[23] * wm, wm, 0.0
+        kp_e, w, kiy = k[24] * wm, wm, 0.0
         if s[STILL_N] == 0.0:
-            if _startup_average(s, gx, gy, gz, dev, dt, t, k[24]):
+            if _startup_average(s, gx, gy, gz, dev, dt, t, k[25]):
                 _startup_bias(s, lim)     # motion: the average is closed, it is the bias
                 oix, oiy, oiz = s[OI], s[OI + 1], s[OI + 2]
                 s[STILL_N] = -1.0
     px, py, pz = kp_e * ex, kp_e * ey, kp_e * ez
     if k[15] != 0.0 and has_mag:
-        hx = s[0] * mx + s[1] * my + s[2] * mz
-        hy = s[3] * mx + s[4] * my + s[5] * mz
+        # the field in world x, y by the rows of R (I + S(q)), as r_z above
+        hx = (s[0] + s[1] * qz - s[2] * qy) * mx + (s[1] + s[2] * qx - s[0] * qz) * my + \
+            (s[2] + s[0] * qy - s[1] * qx) * mz
+        hy = (s[3] + s[4] * qz - s[5] * qy) * mx + (s[4] + s[5] * qx - s[3] * qz) * my + \
+            (s[5] + s[3] * qy - s[4] * qx) * mz
         hn = math.sqrt(hx * hx + hy * hy)
         if hn > 0.0:
             e_w = (hx * k[17] - hy * k[18]) / hn
@@ -225,8 +252,8 @@ else:
     # compiled once for float64 arguments (cached beside this file); other argument types
     # are converted, never compiled again
     _jit = numba.njit(cache=True, nogil=True)
-    _clamp, _startup_bias, _startup_average, _propagate = (
-        _jit(f) for f in (_clamp, _startup_bias, _startup_average, _propagate))
+    _clamp, _significant, _startup_bias, _startup_average, _propagate = (
+        _jit(f) for f in (_clamp, _significant, _startup_bias, _startup_average, _propagate))
     step = numba.njit('void(float64[::1], float64[::1], float64, float64, float64, float64, '
                       'float64, float64, float64, float64, float64, boolean, float64)',
                       cache=True, nogil=True)(_step)

@@ -66,6 +66,10 @@ DCM_NODE = (
           'gain has halved, 0 = constant gain', 'rad^2/s', (0.0, 1000.0)),
     Param('align_limit', _D.align_limit,
           ROBUST + 'max accelerometer misalignment estimate per axis', 'rad', (0.0, 0.5)),
+    Param('align_significance', _D.align_significance,
+          ROBUST + 'misalignment estimate applied per axis as d^2 / (d^2 + this * V), V the '
+          "sum of its squared increments (a noise walk's variance); 0 = all applied", '',
+          (0.0, 1e6)),
     Param('max_dt', _E.max_dt, 'longer stamp gaps are not integrated', 's', (0.001, 10.0)),
     Param('mag_timeout', _E.mag_timeout, 'magnetometer samples older than this are not used',
           's', (0.0, 10.0)),

@@ -184,6 +184,71 @@ def test_misalignment_gain_falls_with_the_excitation():
     assert wander[dcm.DcmParams().align_info_half] < 0.5 * wander[0.0], wander
 
 
+def test_each_measurement_is_compared_with_the_attitude_at_its_own_time():
+    """Exact samples (no noise, no bias) of a stand rocking about all three axes, with a
+    magnetometer: the robust mode compares sample k with the gyro-propagated attitude at
+    k and stays on the truth; the thesis compares it with the attitude at k - 1, one step of
+    omega dt behind, and its P gain follows that error (addition 5)."""
+    field = np.array([0.0, 2e-5, -4e-5])       # ENU: north +y, down (northern hemisphere)
+
+    def rate(t):
+        return (0.5 * math.sin(0.8 * t), 0.3 * math.cos(0.6 * t), 0.4 * math.sin(0.3 * t))
+
+    rs, gyro, accel = _const_rate_log(6000, 0.005, rate, dcm.matrix_from_euler(0.1, 0.2, 0.5),
+                                      np.zeros(3), gyro_sd=0.0, acc_sd=0.0)
+    mag = np.einsum('kji,j->ki', rs, field)     # R^T m: the field in body axes
+    err = {}
+    for mode in ('robust', 'thesis'):
+        p = dcm.DcmParams(mode=mode)
+        r_est, _, _ = dcm.run(gyro, accel, mag, 0.005, p, state=dcm.state_from_matrix(rs[0]))
+        ang = [np.linalg.norm(dcm.quat_from_matrix(a.T @ b)[:3]) * 2 for a, b in
+               zip(r_est[2000:], rs[2000:])]
+        err[mode] = math.degrees(math.sqrt(np.mean(np.square(ang))))
+    # one step of the rates above is 0.2-0.4 deg: the thesis error is a fraction of it
+    assert err['robust'] < 0.005, err
+    assert err['thesis'] > 10 * err['robust'] and err['thesis'] > 0.02, err
+
+
+def test_misalignment_is_applied_in_proportion_to_its_significance():
+    """An aligned accelerometer (1 % noise) on a stand rocking about a tilted axis: the
+    misalignment estimate is a noise-driven walk, not large against V (the sum of its
+    squared increments), so little of it is applied and the tilt error is that of a filter
+    without the estimate; applied as estimated (align_significance 0) its wander adds to
+    the tilt error (0.066-0.076 deg vs 0.037-0.043, seeds 0-2). A real 1 deg misalignment
+    (the increments add up: delta^2 >> V) is applied: its tilt-relevant part is the truth."""
+    r0 = dcm.matrix_from_euler(0.0, math.radians(20), 0.0)
+    up_body = r0.T @ [0, 0, 1.0]
+
+    def rate(t):
+        return up_body * (0.3 * math.sin(0.4 * (t - 3.5)) if t > 3.5 else 0.0)
+
+    rs, gyro, accel = _const_rate_log(12000, 0.005, rate, r0, np.zeros(3), acc_sd=0.1)
+    tilt = {}
+    on = dcm.DcmParams().align_significance
+    for sig in (0.0, on):
+        p = dcm.DcmParams(use_mag=False, align_significance=sig)
+        r_est, _, _ = dcm.run(gyro, accel, None, 0.005, p)
+        tilt[sig] = math.sqrt(np.mean([_tilt_deg(a, b) ** 2 for a, b in
+                                       zip(r_est[2000:], rs[2000:])]))
+    p0 = dcm.DcmParams(use_mag=False, k_align=0.0)
+    r_est, _, _ = dcm.run(gyro, accel, None, 0.005, p0)
+    tilt['off'] = math.sqrt(np.mean([_tilt_deg(a, b) ** 2 for a, b in
+                                     zip(r_est[2000:], rs[2000:])]))
+    assert tilt[on] < 0.75 * tilt[0.0], tilt
+    assert tilt[on] < 1.1 * tilt['off'], tilt
+
+    mis = np.radians([0.8, -0.6, 0.0])
+    r_mis = np.eye(3) + np.array([[0, -mis[2], mis[1]], [mis[2], 0, -mis[0]],
+                                  [-mis[1], mis[0], 0]])
+    rs, gyro, accel = _const_rate_log(12000, 0.005, rate, r0, np.zeros(3), acc_sd=0.1,
+                                      accel_fn=lambda t, r, rng: r_mis @ (r.T @ [0, 0, G]))
+    _, _, st = dcm.run(gyro, accel, None, 0.005, dcm.DcmParams(use_mag=False))
+    app = np.array([dcm._significant(x, v, on) for x, v in zip(st.align, st.align_var)])
+    u = rs[-1].T @ [0, 0, 1.0]       # the tilt-relevant part (perpendicular to up)
+    np.testing.assert_allclose(app - app.dot(u) * u, -(mis - mis.dot(u) * u),
+                               atol=math.radians(0.15))
+
+
 def test_mode_thesis_ignores_the_robust_parameters():
     rs, gyro, accel = _const_rate_log(400, 0.005, lambda t: (0.3, -0.2, 0.1), np.eye(3),
                                       np.array([0.01, 0, 0]))
