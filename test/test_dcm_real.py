@@ -1,5 +1,6 @@
 """dcm_node over DDS on the real EuRoC V1_01 flight IMU equals its core offline."""
 import math
+import os
 import pathlib
 
 from harness import RosGraph
@@ -13,7 +14,8 @@ from sensor_msgs.msg import Imu
 
 EUROC = pathlib.Path(__file__).resolve().parents[1] / '..' / 'shared' / 'data' / \
     'euroc_v101_micro'
-CROP_S = 30.0         # rest, start-up, take-off and 25 s of flight
+# rest, start-up, take-off and 25 s of flight; QUAD_DCM_REAL_CROP_S=145 feeds the whole flight
+CROP_S = float(os.environ.get('QUAD_DCM_REAL_CROP_S', '30'))
 INIT_AVERAGE = 0.25   # dcm_node's init_average [s]
 RELIABLE = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 OUT_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
