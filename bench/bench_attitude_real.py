@@ -14,6 +14,8 @@ Logs (quad_attitude.imu_log format, FLU body / ENU world):
   (one seed's total ranges 0.07-0.15 deg for one filter), so a mean of 3 cannot order the
   filters; each filter's mean is printed with its standard error over the seeds, and our
   default's paired difference to the best peer (same seeds) with its standard error;
+* gen_dist: the first 5 generator logs with a disturbed magnetometer: a body-fixed offset of
+  30 % of the field added from 20 s to 40 s (a motor current, iron nearby; disturbed_logs);
 * any file given with ``--log PATH`` (EuRoC folder, rosbag2 with /imu/data_raw, .npz, .csv).
 
 Start and scores: the convention of quad_attitude.imu_log, shared with bench_attitude.py (so
@@ -276,6 +278,19 @@ def generator_logs(seeds, duration, rate=200.0):
     return logs
 
 
+def disturbed_logs(logs, frac=0.3, t0=20.0, t1=40.0):
+    """The logs with a body-fixed offset of frac x |field| along body x added to the
+    magnetometer over [t0, t1) s (a constant disturbance: a motor current, iron nearby)."""
+    out = []
+    for lg in logs:
+        mag = lg.mag.copy()
+        b = float(np.linalg.norm(np.nanmean(mag, axis=0)))
+        sel = (lg.t - lg.t[0] >= t0) & (lg.t - lg.t[0] < t1)
+        mag[sel] += [frac * b, 0.0, 0.0]
+        out.append(imu_log.ImuLog(lg.name + '_dist', lg.t, lg.gyro, lg.accel, mag, lg.q_true))
+    return out
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     ap.add_argument('--log', action='append', default=[], help='extra log file / folder')
@@ -297,6 +312,7 @@ def main():
     if not args.no_sim:
         groups.update(sim_logs(list(range(args.seeds)), args.duration))
         groups['gen'] = generator_logs(list(range(args.gen_seeds)), args.duration)
+        groups['gen_dist'] = disturbed_logs(groups['gen'][:5])
     results, per_log = {}, {}
     for gname, logs in groups.items():
         for fname, fn, params in FILTERS:

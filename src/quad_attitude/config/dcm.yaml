@@ -29,6 +29,7 @@
     align_info_half: 0.2  # robust: trusted excitation (integral of w omega^2 dt) at which the misalignment gain has halved, 0 = constant gain [rad^2/s]
     align_limit: 0.05  # robust: max accelerometer misalignment estimate per axis [rad]
     align_significance: 9.0  # robust: misalignment estimate applied per axis as d^2 / (d^2 + this * V), V the sum of its squared increments (a noise walk's variance); 0 = all applied
+    mag_error_ref: 0.01  # robust: deviation of the field from its start-up reference (norm(m) / norm(m_ref) - 1 and the vertical component of the unit field, low-passed over 0.1 s) that halves the magnetometer trust
     max_dt: 0.1  # longer stamp gaps are not integrated [s]
     mag_timeout: 0.5  # magnetometer samples older than this are not used [s]
     init_average: 0.25  # average this long of samples for the initial attitude [s]

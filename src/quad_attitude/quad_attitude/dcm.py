@@ -101,7 +101,14 @@ class DcmParams:
     #   5. each measurement is compared with the attitude at its own time: e_rp and the
     #      magnetometer error use R (I + S(omega dt)), the gyro-propagated attitude at the
     #      sample's stamp (the thesis compares it with the attitude one sample earlier, an
-    #      error of omega dt that the P gain then follows).
+    #      error of omega dt that the P gain then follows);
+    #   6. magnetometer trust: the field's magnitude and its angle to the vertical are the
+    #      Earth's, constant where the vehicle flies; their means over the start-up phase are
+    #      the reference, and the yaw correction is weighted by 1 / (1 + d / mag_error_ref^2),
+    #      d = the squared deviations of |m| / |m_ref| - 1 and of the vertical component of
+    #      the unit field, each low-passed over MAG_TAU (the sensor noise averaged, a
+    #      disturbance kept): a disturbance (motor currents, iron nearby) is not followed, the
+    #      yaw holds on the gyro meanwhile.
     # 'thesis': eq. 3.32-3.49 as before (fixed PI gains, per-sample magnitude weight).
     mode: str = 'robust'
     startup_time: float = 3.0      # start-up phase length [s] (0 = none)
@@ -118,6 +125,8 @@ class DcmParams:
     align_limit: float = 0.05      # max accelerometer misalignment estimate per axis [rad]
     align_significance: float = 9.0  # delta_i^2 / V_i at which half of it is applied, 0 =
     #                                  all of it [-]
+    mag_error_ref: float = 0.01    # field deviation from the reference (low-passed) that
+    #                                halves the magnetometer trust [-]
 
     def __post_init__(self):
         # constants of update's fast paths, derived once (attributes, not dataclass fields)
@@ -139,7 +148,7 @@ def _fast_constants(p):
                 bool(p.use_mag), float(p.kp_yaw), math.cos(dec), math.sin(dec),
                 float(p.integral_limit), -p.integral_limit, bool(p.second_order),
                 1.0 / p.align_info_half if p.align_info_half > 0.0 else 0.0,
-                float(p.align_significance))
+                float(p.align_significance), 1.0 / (p.mag_error_ref * p.mag_error_ref))
     except (ArithmeticError, TypeError, ValueError):
         return None
 
@@ -161,6 +170,9 @@ MODES = ('robust', 'thesis')
 STILL_TAU = 0.1         # gyro low-pass time constant of the stillness test [s]
 STILL_MIN = 40          # samples needed for a start-up bias estimate [-]
 STILL_BLOCK = 0.25      # block length of the start-up average [s]
+MAG_REF_MIN = 40        # magnetometer samples of the field reference (and the start-up) [-]
+MAG_TAU = 0.1           # low-pass time constant of the field deviations [s]
+INV_MAG_TAU = 1.0 / MAG_TAU
 
 
 class DcmState(NamedTuple):
@@ -182,6 +194,9 @@ class DcmState(NamedTuple):
     err_mean: tuple = (0.0, 0.0, 0.0)  # low-passed e_rp [rad]
     align_j: float = 0.0         # excitation J of the misalignment gain (DcmParams) [rad^2/s]
     align_var: tuple = (0.0, 0.0, 0.0)  # sum of the squared increments of align [rad^2]
+    mag_ref: tuple = (0.0, 0.0, 0.0)    # start-up field: samples, sum |m|, sum of up . m / |m|
+    mag_dev: tuple = (0.0, 0.0)  # low-passed |m| / |m_ref| - 1, up . m / |m| deviation [-]
+    mag_t: float = 0.0           # time of the last magnetometer sample (t) [s]
 
 
 def _norm3(x, y, z):
@@ -287,9 +302,10 @@ def update(state: DcmState, gyro: Sequence[float], accel: Sequence[float],
         return _update_robust(state, gyro, accel, mag, dt, params)
     (inv_g, inv_band, tau, inv_tau, t_start, c_vib, c_err, kp_min, dkp, ki_rp, ki_yaw,
      inv_rate, nk_align, la, nla, use_mag, kp_yaw, cdec, sdec, lim, nlim, second, inv_half,
-     sig) = k
+     sig, c_mag) = k
     ((r00, r01, r02, r10, r11, r12, r20, r21, r22), (oix, oiy, oiz), _, _, _, t, vib, err, glp,
-     still_sum, still_n, (dlx, dly, dlz), (mx_, my_, mz_), aj, (vax, vay, vaz)) = state
+     still_sum, still_n, (dlx, dly, dlz), (mx_, my_, mz_), aj, (vax, vay, vaz), mref, mdev,
+     mt) = state
     gx, gy, gz = gyro
     ax, ay, az = accel
     t += dt
@@ -388,6 +404,21 @@ def update(state: DcmState, gyro: Sequence[float], accel: Sequence[float],
         hn = _sqrt(hx * hx + hy * hy)
         if hn > 0.0:
             e_w = (hx * cdec - hy * sdec) / hn
+            # the field's agreement with the start-up reference (see _update_robust)
+            mn = _sqrt(mx * mx + my * my + mz * mz)
+            up = (c20 * mx + c21 * my + c22 * mz) / mn
+            n_ref = mref[0]
+            if n_ref >= MAG_REF_MIN and t > t_start:
+                am = (t - mt) * INV_MAG_TAU
+                if am > 1.0:
+                    am = 1.0
+                dn = mdev[0] + am * (mn * n_ref / mref[1] - 1.0 - mdev[0])
+                du = mdev[1] + am * (up - mref[2] / n_ref - mdev[1])
+                mdev = (dn, du)
+                e_w /= 1.0 + (dn * dn + du * du) * c_mag
+            else:
+                mref = (n_ref + 1, mref[1] + mn, mref[2] + up)
+            mt = t
             kpy, kiy = kp_yaw * e_w, kiy * e_w * dt
             px += kpy * c20
             py += kpy * c21
@@ -413,7 +444,8 @@ def update(state: DcmState, gyro: Sequence[float], accel: Sequence[float],
         return _new(DcmState, (_propagate(r00, r01, r02, r10, r11, r12, r20, r21, r22, dx, dy,
                                           dz, False), (oix, oiy, oiz), (ax, ay, az),
                                (wx, wy, wz), w, t, vib, err, glp, still_sum, still_n,
-                               (dlx, dly, dlz), (mx_, my_, mz_), aj, (vax, vay, vaz)))
+                               (dlx, dly, dlz), (mx_, my_, mz_), aj, (vax, vay, vaz),
+                               mref, mdev, mt))
     # Kinematics: R <- R M, M = I + S(d) + S(d)^2/2 (S^2 = d d^T - |d|^2 I); rows X, Y only.
     hx, hy = 0.5 * dx, 0.5 * dy
     pxx, pyy, pzz = hx * dx, hy * dy, 0.5 * dz * dz
@@ -438,7 +470,8 @@ def update(state: DcmState, gyro: Sequence[float], accel: Sequence[float],
     e = 1.5 - 0.5 * (z0 * z0 + z1 * z1 + z2 * z2)
     return _new(DcmState, ((x0, x1, x2, y0, y1, y2, e * z0, e * z1, e * z2), (oix, oiy, oiz),
                            (ax, ay, az), (wx, wy, wz), w, t, vib, err, glp, still_sum, still_n,
-                           (dlx, dly, dlz), (mx_, my_, mz_), aj, (vax, vay, vaz)))
+                           (dlx, dly, dlz), (mx_, my_, mz_), aj, (vax, vay, vaz), mref,
+                           mdev, mt))
 
 
 def _thesis_fast(state, gyro, accel, mag, dt, k):
@@ -791,7 +824,9 @@ def _update_robust(state, gyro, accel, mag, dt, params):
     ix, iy, iz = ki_e * ex, ki_e * ey, ki_e * ez
 
     # Yaw error from the tilt-compensated magnetometer (as in the thesis mode), at the
-    # sample's time (addition 5).
+    # sample's time (addition 5), weighted by the field's agreement with the start-up one
+    # (addition 6).
+    mref, mdev, mt = state.mag_ref, state.mag_dev, state.mag_t
     if mag is not None and p.use_mag:
         mx, my, mz = mag
         hx = c00 * mx + c01 * my + c02 * mz
@@ -800,7 +835,21 @@ def _update_robust(state, gyro, accel, mag, dt, params):
         if hn > 0.0:
             dec = p.declination
             e_w = (hx * math.cos(dec) - hy * math.sin(dec)) / hn
-            kpy, kiy = p.kp_yaw * e_w, kiy * e_w
+            mn = math.sqrt(mx * mx + my * my + mz * mz)
+            up = (c20 * mx + c21 * my + c22 * mz) / mn
+            wmag = 1.0
+            n_ref = mref[0]
+            if n_ref >= MAG_REF_MIN and t > p.startup_time:
+                am = (t - mt) / MAG_TAU
+                am = am if am < 1.0 else 1.0
+                dn = mdev[0] + am * (mn * n_ref / mref[1] - 1.0 - mdev[0])
+                du = mdev[1] + am * (up - mref[2] / n_ref - mdev[1])
+                mdev = (dn, du)
+                wmag = 1.0 / (1.0 + (dn * dn + du * du) / (p.mag_error_ref * p.mag_error_ref))
+            else:       # the reference: the start-up phase's field (at least MAG_REF_MIN)
+                mref = (n_ref + 1, mref[1] + mn, mref[2] + up)
+            mt = t
+            kpy, kiy = p.kp_yaw * wmag * e_w, kiy * wmag * e_w
             px += kpy * c20
             py += kpy * c21
             pz += kpy * c22
@@ -821,7 +870,7 @@ def _update_robust(state, gyro, accel, mag, dt, params):
         (wx + px) * dt, (wy + py) * dt, (wz + pz) * dt, p.second_order)
     return DcmState((x0, x1, x2, y0, y1, y2, z0, z1, z2), (oix, oiy, oiz), (ax, ay, az),
                     (wx, wy, wz), w, t, vib, err, glp, still_sum, still_n, (dlx, dly, dlz),
-                    (mx_, my_, mz_), aj, (vax, vay, vaz))
+                    (mx_, my_, mz_), aj, (vax, vay, vaz), mref, mdev, mt)
 
 
 # -- input checks -------------------------------------------------------------------------

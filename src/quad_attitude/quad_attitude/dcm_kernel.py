@@ -12,7 +12,7 @@ costs its dispatch (~0.5 us). test_dcm_fast.py checks it against ``dcm._update_r
 Layout of ``s`` (float64, SIZE): R row-major [0:9], omega_I [9:12], last accel [12:15],
 omega [15:18], w [18], t [19], vib [20], err [21], gyro_lp [22:25], gyro_lp set (0/1) [25],
 still_sum [26:39], still_n [39], align [40:43], err_mean [43:46], align_j [46],
-align_var [47:50].
+align_var [47:50], mag_ref [50:53], mag_dev [53:55], mag_t [55].
 """
 import math
 
@@ -23,12 +23,14 @@ try:
 except ImportError:          # the pure path runs (dcm.DcmFilter)
     numba = None
 
-R, OI, ACC, OMEGA, W, T, VIB, ERR, GLP, GLP_SET, STILL, STILL_N, ALIGN, EMEAN, AJ, AVAR = (
-    0, 9, 12, 15, 18, 19, 20, 21, 22, 25, 26, 39, 40, 43, 46, 47)
-SIZE = 50
+(R, OI, ACC, OMEGA, W, T, VIB, ERR, GLP, GLP_SET, STILL, STILL_N, ALIGN, EMEAN, AJ, AVAR, MREF,
+ MDEV, MT) = (0, 9, 12, 15, 18, 19, 20, 21, 22, 25, 26, 39, 40, 43, 46, 47, 50, 53, 55)
+SIZE = 56
 STILL_TAU = 0.1         # = dcm.STILL_TAU [s]
 STILL_MIN = 40          # = dcm.STILL_MIN [-]
 STILL_BLOCK = 0.25      # = dcm.STILL_BLOCK [s]
+MAG_REF_MIN = 40        # = dcm.MAG_REF_MIN [-]
+INV_MAG_TAU = 10.0      # = 1 / dcm.MAG_TAU [1/s]
 
 
 def pack(state) -> np.ndarray:
@@ -42,7 +44,10 @@ def pack(state) -> np.ndarray:
     s[STILL_N] = state.still_n
     s[ALIGN:AJ] = state.align + state.err_mean
     s[AJ] = state.align_j
-    s[AVAR:SIZE] = state.align_var
+    s[AVAR:MREF] = state.align_var
+    s[MREF:MDEV] = state.mag_ref
+    s[MDEV:MT] = state.mag_dev
+    s[MT] = state.mag_t
     return s
 
 
@@ -52,7 +57,8 @@ def fields(s):
     return (tuple(v[R:OI]), tuple(v[OI:ACC]), tuple(v[ACC:OMEGA]), tuple(v[OMEGA:W]), v[W],
             v[T], v[VIB], v[ERR], tuple(v[GLP:GLP_SET]) if v[GLP_SET] else None,
             tuple(v[STILL:STILL_N]), int(v[STILL_N]), tuple(v[ALIGN:EMEAN]),
-            tuple(v[EMEAN:AJ]), v[AJ], tuple(v[AVAR:SIZE]))
+            tuple(v[EMEAN:AJ]), v[AJ], tuple(v[AVAR:MREF]), tuple(v[MREF:MDEV]),
+            tuple(v[MDEV:MT]), v[MT])
 
 
 def _clamp(v, lo, hi):
@@ -182,9 +188,9 @@ def _step(s, k, gx, gy, gz, ax, ay, az, mx, my, mz, has_mag, dt):
         oiy += ki_e * ey
         oiz += ki_e * ez
     else:               # start-up: fast P gain, no integral, the still gyro averaged
-        kp_e, w, kiy = k[24] * wm, wm, 0.0
+        kp_e, w, kiy = k[25] * wm, wm, 0.0
         if s[STILL_N] == 0.0:
-            if _startup_average(s, gx, gy, gz, dev, dt, t, k[25]):
+            if _startup_average(s, gx, gy, gz, dev, dt, t, k[26]):
                 _startup_bias(s, lim)     # motion: the average is closed, it is the bias
                 oix, oiy, oiz = s[OI], s[OI + 1], s[OI + 2]
                 s[STILL_N] = -1.0
@@ -198,6 +204,22 @@ def _step(s, k, gx, gy, gz, ax, ay, az, mx, my, mz, has_mag, dt):
         hn = math.sqrt(hx * hx + hy * hy)
         if hn > 0.0:
             e_w = (hx * k[17] - hy * k[18]) / hn
+            # the field's agreement with the start-up reference (dcm._update_robust)
+            mn = math.sqrt(mx * mx + my * my + mz * mz)
+            up = (r20 * mx + r21 * my + r22 * mz) / mn
+            n_ref = s[MREF]
+            if n_ref >= MAG_REF_MIN and t > t_start:
+                am = (t - s[MT]) * INV_MAG_TAU
+                if am > 1.0:
+                    am = 1.0
+                s[MDEV] += am * (mn * n_ref / s[MREF + 1] - 1.0 - s[MDEV])
+                s[MDEV + 1] += am * (up - s[MREF + 2] / n_ref - s[MDEV + 1])
+                e_w /= 1.0 + (s[MDEV] * s[MDEV] + s[MDEV + 1] * s[MDEV + 1]) * k[24]
+            else:
+                s[MREF] += 1.0
+                s[MREF + 1] += mn
+                s[MREF + 2] += up
+            s[MT] = t
             kpy, kiy = k[16] * e_w, kiy * e_w * dt
             px += kpy * r20
             py += kpy * r21

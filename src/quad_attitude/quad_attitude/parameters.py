@@ -70,6 +70,11 @@ DCM_NODE = (
           ROBUST + 'misalignment estimate applied per axis as d^2 / (d^2 + this * V), V the '
           "sum of its squared increments (a noise walk's variance); 0 = all applied", '',
           (0.0, 1e6)),
+    Param('mag_error_ref', _D.mag_error_ref,
+          ROBUST + 'deviation of the field from its start-up reference (norm(m) / norm(m_ref) '
+          '- 1 and the vertical component of the unit field, low-passed over 0.1 s) that '
+          'halves the magnetometer trust', '',
+          (1e-6, 10.0)),
     Param('max_dt', _E.max_dt, 'longer stamp gaps are not integrated', 's', (0.001, 10.0)),
     Param('mag_timeout', _E.mag_timeout, 'magnetometer samples older than this are not used',
           's', (0.0, 10.0)),

@@ -249,6 +249,35 @@ def test_misalignment_is_applied_in_proportion_to_its_significance():
                                atol=math.radians(0.15))
 
 
+def test_disturbed_magnetometer_is_not_followed():
+    """A stand rocking under the Earth's field; from 10 s to 25 s a body-fixed offset of 30 %
+    of the field (a motor current, iron nearby) is added to the magnetometer. The robust
+    mode's field reference (start-up magnitude and dip) sees the disturbance and holds the
+    yaw on the gyro (addition 6); with the trust off (mag_error_ref 10) it follows the
+    disturbed heading, as the thesis mode does."""
+    field = np.array([0.0, 2.1e-5, -4.3e-5])      # ENU: north +y, 64 deg dip
+
+    def rate(t):
+        return (0.3 * math.sin(0.8 * t), 0.2 * math.cos(0.5 * t), 0.3 * math.sin(0.3 * t))
+
+    rs, gyro, accel = _const_rate_log(7000, 0.005, rate, dcm.matrix_from_euler(0.1, 0.0, 0.5),
+                                      np.zeros(3))
+    rng = np.random.default_rng(1)
+    mag = np.einsum('kji,j->ki', rs, field) + rng.normal(0, 0.005 * 4.8e-5, (len(rs), 3))
+    t = np.arange(len(rs)) * 0.005
+    dist = (t >= 10.0) & (t < 25.0)
+    mag[dist] += [0.3 * 4.8e-5, 0.0, 0.0]
+    yaw = {}
+    for name, p in (('default', dcm.DcmParams()), ('off', dcm.DcmParams(mag_error_ref=10.0)),
+                    ('thesis', dcm.DcmParams(mode='thesis'))):
+        r_est, _, _ = dcm.run(gyro, accel, mag, 0.005, p)
+        d = [dcm.euler_zyx(a)[2] - dcm.euler_zyx(b)[2] for a, b in zip(r_est, rs)]
+        d = np.degrees((np.array(d) + math.pi) % (2 * math.pi) - math.pi)
+        yaw[name] = float(np.abs(d[dist]).max())
+    assert yaw['default'] < 1.0, yaw
+    assert yaw['off'] > 5.0 and yaw['thesis'] > 5.0, yaw
+
+
 def test_mode_thesis_ignores_the_robust_parameters():
     rs, gyro, accel = _const_rate_log(400, 0.005, lambda t: (0.3, -0.2, 0.1), np.eye(3),
                                       np.array([0.01, 0, 0]))
