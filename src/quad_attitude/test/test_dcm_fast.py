@@ -61,6 +61,8 @@ def _log(kind, seed=0):
         else:
             a = r.T @ [0, 0, G] + rng.normal(0, 0.05, 3)
         m = r.T @ MAG_W + rng.normal(0, 2e-7, 3)
+        if kind == 'stand' and 1600 <= k < 2000:
+            m = m + [0.3 * np.linalg.norm(MAG_W), 0.0, 0.0]   # a disturbed magnetometer
         gyro.append(g.tolist())
         accel.append(a.tolist())
         mag.append(None if k % 4 else m.tolist())      # 50 Hz magnetometer
@@ -79,6 +81,7 @@ VARIANTS = [
     {'declination': 0.3, 'kp_yaw': 1.0, 'ki_yaw': 0.2},
     {'trust_tau': 0.004},                         # dt > trust_tau: al = 1
     {'align_limit': 0.002, 'integral_limit': 0.05},   # both clamps bite
+    {'align_significance': 0.0},                  # the misalignment applied as estimated
 ]
 
 
