@@ -108,7 +108,9 @@ class DcmParams:
     #      d = the squared deviations of |m| / |m_ref| - 1 and of the vertical component of
     #      the unit field, each low-passed over MAG_TAU (the sensor noise averaged, a
     #      disturbance kept): a disturbance (motor currents, iron nearby) is not followed, the
-    #      yaw holds on the gyro meanwhile.
+    #      yaw holds on the gyro meanwhile. A field that stays different (trust below 1/2)
+    #      for MAG_RECOVER_S is the field: the reference is learned again (a start-up next to
+    #      iron, a new site).
     # 'thesis': eq. 3.32-3.49 as before (fixed PI gains, per-sample magnitude weight).
     mode: str = 'robust'
     startup_time: float = 3.0      # start-up phase length [s] (0 = none)
@@ -173,6 +175,7 @@ STILL_BLOCK = 0.25      # block length of the start-up average [s]
 MAG_REF_MIN = 40        # magnetometer samples of the field reference (and the start-up) [-]
 MAG_TAU = 0.1           # low-pass time constant of the field deviations [s]
 INV_MAG_TAU = 1.0 / MAG_TAU
+MAG_RECOVER_S = 30.0    # trust below 1/2 this long: the field reference is learned again [s]
 
 
 class DcmState(NamedTuple):
@@ -197,6 +200,7 @@ class DcmState(NamedTuple):
     mag_ref: tuple = (0.0, 0.0, 0.0)    # start-up field: samples, sum |m|, sum of up . m / |m|
     mag_dev: tuple = (0.0, 0.0)  # low-passed |m| / |m_ref| - 1, up . m / |m| deviation [-]
     mag_t: float = 0.0           # time of the last magnetometer sample (t) [s]
+    mag_low: float = 0.0         # time the magnetometer trust has been below 1/2 [s]
 
 
 def _norm3(x, y, z):
@@ -305,7 +309,7 @@ def update(state: DcmState, gyro: Sequence[float], accel: Sequence[float],
      sig, c_mag) = k
     ((r00, r01, r02, r10, r11, r12, r20, r21, r22), (oix, oiy, oiz), _, _, _, t, vib, err, glp,
      still_sum, still_n, (dlx, dly, dlz), (mx_, my_, mz_), aj, (vax, vay, vaz), mref, mdev,
-     mt) = state
+     mt, mlow) = state
     gx, gy, gz = gyro
     ax, ay, az = accel
     t += dt
@@ -415,7 +419,11 @@ def update(state: DcmState, gyro: Sequence[float], accel: Sequence[float],
                 dn = mdev[0] + am * (mn * n_ref / mref[1] - 1.0 - mdev[0])
                 du = mdev[1] + am * (up - mref[2] / n_ref - mdev[1])
                 mdev = (dn, du)
-                e_w /= 1.0 + (dn * dn + du * du) * c_mag
+                wd = 1.0 + (dn * dn + du * du) * c_mag
+                e_w /= wd
+                mlow = mlow + (t - mt) if wd > 2.0 else 0.0
+                if mlow > MAG_RECOVER_S:
+                    mref, mdev, mlow = (0.0, 0.0, 0.0), (0.0, 0.0), 0.0
             else:
                 mref = (n_ref + 1, mref[1] + mn, mref[2] + up)
             mt = t
@@ -445,7 +453,7 @@ def update(state: DcmState, gyro: Sequence[float], accel: Sequence[float],
                                           dz, False), (oix, oiy, oiz), (ax, ay, az),
                                (wx, wy, wz), w, t, vib, err, glp, still_sum, still_n,
                                (dlx, dly, dlz), (mx_, my_, mz_), aj, (vax, vay, vaz),
-                               mref, mdev, mt))
+                               mref, mdev, mt, mlow))
     # Kinematics: R <- R M, M = I + S(d) + S(d)^2/2 (S^2 = d d^T - |d|^2 I); rows X, Y only.
     hx, hy = 0.5 * dx, 0.5 * dy
     pxx, pyy, pzz = hx * dx, hy * dy, 0.5 * dz * dz
@@ -471,7 +479,7 @@ def update(state: DcmState, gyro: Sequence[float], accel: Sequence[float],
     return _new(DcmState, ((x0, x1, x2, y0, y1, y2, e * z0, e * z1, e * z2), (oix, oiy, oiz),
                            (ax, ay, az), (wx, wy, wz), w, t, vib, err, glp, still_sum, still_n,
                            (dlx, dly, dlz), (mx_, my_, mz_), aj, (vax, vay, vaz), mref,
-                           mdev, mt))
+                           mdev, mt, mlow))
 
 
 def _thesis_fast(state, gyro, accel, mag, dt, k):
@@ -826,7 +834,7 @@ def _update_robust(state, gyro, accel, mag, dt, params):
     # Yaw error from the tilt-compensated magnetometer (as in the thesis mode), at the
     # sample's time (addition 5), weighted by the field's agreement with the start-up one
     # (addition 6).
-    mref, mdev, mt = state.mag_ref, state.mag_dev, state.mag_t
+    mref, mdev, mt, mlow = state.mag_ref, state.mag_dev, state.mag_t, state.mag_low
     if mag is not None and p.use_mag:
         mx, my, mz = mag
         hx = c00 * mx + c01 * my + c02 * mz
@@ -846,6 +854,9 @@ def _update_robust(state, gyro, accel, mag, dt, params):
                 du = mdev[1] + am * (up - mref[2] / n_ref - mdev[1])
                 mdev = (dn, du)
                 wmag = 1.0 / (1.0 + (dn * dn + du * du) / (p.mag_error_ref * p.mag_error_ref))
+                mlow = mlow + (t - mt) if wmag < 0.5 else 0.0
+                if mlow > MAG_RECOVER_S:       # it stayed: the field, learned again
+                    mref, mdev, mlow = (0.0, 0.0, 0.0), (0.0, 0.0), 0.0
             else:       # the reference: the start-up phase's field (at least MAG_REF_MIN)
                 mref = (n_ref + 1, mref[1] + mn, mref[2] + up)
             mt = t
@@ -870,7 +881,7 @@ def _update_robust(state, gyro, accel, mag, dt, params):
         (wx + px) * dt, (wy + py) * dt, (wz + pz) * dt, p.second_order)
     return DcmState((x0, x1, x2, y0, y1, y2, z0, z1, z2), (oix, oiy, oiz), (ax, ay, az),
                     (wx, wy, wz), w, t, vib, err, glp, still_sum, still_n, (dlx, dly, dlz),
-                    (mx_, my_, mz_), aj, (vax, vay, vaz), mref, mdev, mt)
+                    (mx_, my_, mz_), aj, (vax, vay, vaz), mref, mdev, mt, mlow)
 
 
 # -- input checks -------------------------------------------------------------------------

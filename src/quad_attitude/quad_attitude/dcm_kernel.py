@@ -12,7 +12,7 @@ costs its dispatch (~0.5 us). test_dcm_fast.py checks it against ``dcm._update_r
 Layout of ``s`` (float64, SIZE): R row-major [0:9], omega_I [9:12], last accel [12:15],
 omega [15:18], w [18], t [19], vib [20], err [21], gyro_lp [22:25], gyro_lp set (0/1) [25],
 still_sum [26:39], still_n [39], align [40:43], err_mean [43:46], align_j [46],
-align_var [47:50], mag_ref [50:53], mag_dev [53:55], mag_t [55].
+align_var [47:50], mag_ref [50:53], mag_dev [53:55], mag_t [55], mag_low [56].
 """
 import math
 
@@ -24,13 +24,14 @@ except ImportError:          # the pure path runs (dcm.DcmFilter)
     numba = None
 
 (R, OI, ACC, OMEGA, W, T, VIB, ERR, GLP, GLP_SET, STILL, STILL_N, ALIGN, EMEAN, AJ, AVAR, MREF,
- MDEV, MT) = (0, 9, 12, 15, 18, 19, 20, 21, 22, 25, 26, 39, 40, 43, 46, 47, 50, 53, 55)
-SIZE = 56
+ MDEV, MT, MLOW) = (0, 9, 12, 15, 18, 19, 20, 21, 22, 25, 26, 39, 40, 43, 46, 47, 50, 53, 55, 56)
+SIZE = 57
 STILL_TAU = 0.1         # = dcm.STILL_TAU [s]
 STILL_MIN = 40          # = dcm.STILL_MIN [-]
 STILL_BLOCK = 0.25      # = dcm.STILL_BLOCK [s]
 MAG_REF_MIN = 40        # = dcm.MAG_REF_MIN [-]
 INV_MAG_TAU = 10.0      # = 1 / dcm.MAG_TAU [1/s]
+MAG_RECOVER_S = 30.0    # = dcm.MAG_RECOVER_S [s]
 
 
 def pack(state) -> np.ndarray:
@@ -47,7 +48,7 @@ def pack(state) -> np.ndarray:
     s[AVAR:MREF] = state.align_var
     s[MREF:MDEV] = state.mag_ref
     s[MDEV:MT] = state.mag_dev
-    s[MT] = state.mag_t
+    s[MT], s[MLOW] = state.mag_t, state.mag_low
     return s
 
 
@@ -58,7 +59,7 @@ def fields(s):
             v[T], v[VIB], v[ERR], tuple(v[GLP:GLP_SET]) if v[GLP_SET] else None,
             tuple(v[STILL:STILL_N]), int(v[STILL_N]), tuple(v[ALIGN:EMEAN]),
             tuple(v[EMEAN:AJ]), v[AJ], tuple(v[AVAR:MREF]), tuple(v[MREF:MDEV]),
-            tuple(v[MDEV:MT]), v[MT])
+            tuple(v[MDEV:MT]), v[MT], v[MLOW])
 
 
 def _clamp(v, lo, hi):
@@ -214,7 +215,12 @@ def _step(s, k, gx, gy, gz, ax, ay, az, mx, my, mz, has_mag, dt):
                     am = 1.0
                 s[MDEV] += am * (mn * n_ref / s[MREF + 1] - 1.0 - s[MDEV])
                 s[MDEV + 1] += am * (up - s[MREF + 2] / n_ref - s[MDEV + 1])
-                e_w /= 1.0 + (s[MDEV] * s[MDEV] + s[MDEV + 1] * s[MDEV + 1]) * k[24]
+                wd = 1.0 + (s[MDEV] * s[MDEV] + s[MDEV + 1] * s[MDEV + 1]) * k[24]
+                e_w /= wd
+                s[MLOW] = s[MLOW] + (t - s[MT]) if wd > 2.0 else 0.0
+                if s[MLOW] > MAG_RECOVER_S:     # it stayed: the field, learned again
+                    s[MREF] = s[MREF + 1] = s[MREF + 2] = 0.0
+                    s[MDEV] = s[MDEV + 1] = s[MLOW] = 0.0
             else:
                 s[MREF] += 1.0
                 s[MREF + 1] += mn

@@ -278,6 +278,38 @@ def test_disturbed_magnetometer_is_not_followed():
     assert yaw['off'] > 5.0 and yaw['thesis'] > 5.0, yaw
 
 
+def test_magnetometer_reference_is_learned_again_after_a_disturbed_start():
+    """The start-up next to iron: the field is 30 % off for the first 8 s, so the reference
+    is the disturbed field and the heading starts wrong. The true field then stays below
+    half trust; after MAG_RECOVER_S of it the reference is learned again from the field as
+    it is, and the yaw converges to the truth. The compiled step and the reference agree."""
+    field = np.array([0.0, 2.1e-5, -4.3e-5])
+
+    def rate(t):            # still through the start-up, then rocking
+        s = min(1.0, max(0.0, t - 3.5))
+        return (0.2 * s * math.sin(0.8 * t), 0.15 * s * math.cos(0.5 * t),
+                0.2 * s * math.sin(0.3 * t))
+
+    rs, gyro, accel = _const_rate_log(14000, 0.005, rate, dcm.matrix_from_euler(0.0, 0.1, 0.5),
+                                      np.zeros(3))
+    mag = np.einsum('kji,j->ki', rs, field)
+    t = np.arange(len(rs)) * 0.005
+    mag[t < 8.0] += [0.3 * 4.8e-5, 0.0, 0.0]
+    p = dcm.DcmParams()
+    r_est, _, st = dcm.run(gyro, accel, mag, 0.005, p)
+    d = [dcm.euler_zyx(a)[2] - dcm.euler_zyx(b)[2] for a, b in zip(r_est, rs)]
+    d = np.abs(np.degrees((np.array(d) + math.pi) % (2 * math.pi) - math.pi))
+    relearn = 8.0 + dcm.MAG_RECOVER_S
+    assert d[(t > 10.0) & (t < relearn - 1.0)].min() > 5.0, d[(t > 10.0) & (t < relearn)].min()
+    assert d[t > 65.0].max() < 1.0, d[t > 65.0].max()
+    ref = dcm.initial_state(accel[0], mag[0], p)
+    for k in range(len(rs)):
+        ref = dcm._update_robust(ref, gyro[k].tolist(), accel[k].tolist(), mag[k].tolist(),
+                                 0.005, p)
+    np.testing.assert_allclose(ref.r, st.r, atol=1e-9)
+    assert ref.mag_ref[0] == st.mag_ref[0] and 0 < st.mag_ref[0] < 14000
+
+
 def test_mode_thesis_ignores_the_robust_parameters():
     rs, gyro, accel = _const_rate_log(400, 0.005, lambda t: (0.3, -0.2, 0.1), np.eye(3),
                                       np.array([0.01, 0, 0]))
