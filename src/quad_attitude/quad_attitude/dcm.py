@@ -926,6 +926,15 @@ def matrix(state: DcmState) -> np.ndarray:
     return np.array(state.r, dtype=float).reshape(3, 3)
 
 
+def mag_trust(state: DcmState, params: DcmParams = DcmParams()) -> float:
+    """The magnetometer trust of robust addition 6 after the state's last field sample (1
+    while the field reference is being learned, and in thesis mode)."""
+    if params.mode == 'thesis' or state.mag_ref[0] < MAG_REF_MIN:
+        return 1.0
+    dn, du = state.mag_dev
+    return 1.0 / (1.0 + (dn * dn + du * du) / (params.mag_error_ref * params.mag_error_ref))
+
+
 def gyro_bias(state: DcmState) -> np.ndarray:
     """Gyro bias estimate [rad/s] (= -integral term)."""
     return -np.array(state.omega_i, dtype=float)

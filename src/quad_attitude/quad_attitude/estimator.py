@@ -15,6 +15,8 @@
 * **Magnetometer by stamp.** Each IMU sample takes the newest magnetometer sample stamped
   strictly before it and at most ``mag_timeout`` older (dcm.sample_before), whatever the
   arrival order, so a replay gives the same yaw on any machine.
+* **A disturbed magnetometer** (robust mode: its trust, dcm.mag_trust, below 1/2) is named
+  once per episode, its end (trust back above 0.9) too, and a reference learned again.
 
 Log lines are returned as quad_attitude.events.Event (`take_events`); `dropped` counts the
 samples dropped per reason.
@@ -29,6 +31,7 @@ from . import dcm
 from .events import Event, GapLog
 
 MAG_HISTORY = 50        # magnetometer samples kept for the choice by stamp (0.5 s at 100 Hz)
+MAG_LOW, MAG_OK = 0.5, 0.9   # magnetometer trust that starts / ends a disturbance episode
 
 
 @dataclass(frozen=True)
@@ -63,6 +66,8 @@ class DcmEstimator:
         self.dropped = collections.Counter()    # reason -> samples dropped
         self.resets = 0
         self._events = []
+        self._mag_low = False       # in a disturbed-magnetometer episode
+        self._mag_n = 0.0           # samples of the field reference after the last sample
 
     def take_events(self):
         """The log events since the last call."""
@@ -102,6 +107,7 @@ class DcmEstimator:
                                           'attitude'))
                 self.resets += 1
                 self.state = None
+                self._mag_low, self._mag_n = False, 0.0
                 self.first_t = None
                 return self._initialise(t, accel, mag_sample)
             kind = 'repeated' if dt == 0.0 else 'backwards'
@@ -118,7 +124,33 @@ class DcmEstimator:
         mag = mag_sample[1] if mag_sample else None
         self._filter.update(gyro, accel, mag, dt)
         self.state = self._filter.state
+        if mag is not None:
+            self._watch_mag(mag)
         return self.state
+
+    def _watch_mag(self, mag):
+        p, st = self.cfg.params, self.state
+        n = st.mag_ref[0]
+        if n < self._mag_n:
+            self._events.append(Event('warning', '/imu/mag: the field stayed different from '
+                                      f'its reference for {dcm.MAG_RECOVER_S:.0f} s: '
+                                      'reference learned again from it'))
+            self._mag_low = False
+        self._mag_n = n
+        w = dcm.mag_trust(st, p)
+        if w < MAG_LOW and not self._mag_low:
+            self._mag_low = True
+            mn = math.sqrt(sum(c * c for c in mag))       # this sample against the reference
+            dn = mn * n / st.mag_ref[1] - 1.0
+            du = sum(r * c for r, c in zip(st.r[6:9], mag)) / mn - st.mag_ref[2] / n
+            self._events.append(Event('warning', '/imu/mag: field differs from its start-up '
+                                      f'reference (magnitude {dn * 100:+.1f} %, vertical '
+                                      f'component {du:+.3f}): magnetometer distrusted, yaw '
+                                      'held on the gyro'))
+        elif w > MAG_OK and self._mag_low:
+            self._mag_low = False
+            self._events.append(Event('info', '/imu/mag: field agrees with its reference '
+                                      'again: magnetometer trusted'))
 
     def _initialise(self, t, accel, mag_sample):
         p = self.cfg.params

@@ -163,3 +163,34 @@ def test_startup_counts_a_sample_sent_again_once():
     for t, acc in samples:
         out = est.on_imu(t, (0.0, 0.0, 0.0), (0.0, 0.0, G)) or out
     np.testing.assert_allclose(rpy_deg(out)[:2], [0.0, 0.0], atol=1e-9)
+
+
+def test_disturbed_magnetometer_is_named_once_per_episode():
+    """A still vehicle: a field 20 % stronger for 2 s is one warning (with its deviation),
+    its end one info line; a second episode another pair; a field that stays different for
+    MAG_RECOVER_S becomes the reference, said once."""
+    est = DcmEstimator()
+    accel, mag = body((0.0, 0.0, 0.5))
+    strong = tuple(1.2 * c for c in mag)
+    t, k = 100.0, 0
+
+    def run(seconds, m):
+        nonlocal t, k
+        for _ in range(int(round(seconds / DT))):
+            t = round(100.0 + k * DT, 6)
+            if k % 4 == 0:
+                est.on_mag(t, m)
+            est.on_imu(t, (0.0, 0.0, 0.0), accel)
+            k += 1
+        return [e for e in est.take_events() if '/imu/mag' in e.text]
+
+    assert run(5.0, mag) == []                  # start-up: the reference, trusted
+    ev = run(2.0, strong)
+    assert len(ev) == 1 and ev[0].level == 'warning' and 'magnitude +20.0 %' in ev[0].text
+    ev = run(2.0, mag)
+    assert len(ev) == 1 and ev[0].level == 'info' and 'trusted' in ev[0].text
+    assert len(run(2.0, strong)) == 1 and len(run(2.0, mag)) == 1
+    ev = run(dcm.MAG_RECOVER_S + 2.0, strong)
+    assert [e.level for e in ev] == ['warning', 'warning'], ev
+    assert 'learned again' in ev[1].text
+    assert dcm.mag_trust(est.state) > 0.99      # the stronger field is the reference now
