@@ -147,6 +147,16 @@ def test_robust_fast_path_equals_reference(kind, variant):
         assert 'misalignment clamped' in seen
 
 
+def test_compiled_step_copies_the_references_constants():
+    """The kernel keeps its own copies of dcm's module constants (numba compiles them in, and
+    its cache beside dcm_kernel.py would not see a change in dcm.py): they must agree."""
+    from quad_attitude import dcm_kernel as k
+    assert (k.STILL_TAU, k.STILL_MIN, k.STILL_BLOCK) == \
+        (dcm.STILL_TAU, dcm.STILL_MIN, dcm.STILL_BLOCK)
+    assert (k.MAG_REF_MIN, k.MAG_RECOVER_S) == (dcm.MAG_REF_MIN, dcm.MAG_RECOVER_S)
+    assert k.INV_MAG_TAU == dcm.INV_MAG_TAU == 1.0 / dcm.MAG_TAU
+
+
 @pytest.mark.parametrize('kind', sorted(LOGS))
 @pytest.mark.parametrize('variant', VARIANTS, ids=lambda v: ','.join(v) or 'default')
 def test_compiled_step_equals_reference(kind, variant):
