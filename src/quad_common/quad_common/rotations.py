@@ -195,6 +195,40 @@ def from_rotation_many(R):
     return q / np.linalg.norm(q, axis=1)[:, None]
 
 
+def mul_many(q, p):
+    """Hamilton products q ⊗ p of (N, 4) arrays (either may be one quaternion, broadcast)."""
+    q, p = np.asarray(q, dtype=float), np.asarray(p, dtype=float)
+    w1, x1, y1, z1 = np.moveaxis(q, -1, 0)
+    w2, x2, y2, z2 = np.moveaxis(p, -1, 0)
+    return np.stack([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+                     w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+                     w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2], -1)
+
+
+def conj_many(q):
+    """(N, 4) conjugates."""
+    return np.asarray(q, dtype=float) * np.array([1.0, -1.0, -1.0, -1.0])
+
+
+def to_euler_rpy_many(q):
+    """(N, 4) unit quaternions → (N, 3) roll, pitch, yaw [rad], Z-Y-X (to_euler_rpy's
+    formulae)."""
+    w, x, y, z = np.asarray(q, dtype=float).reshape(-1, 4).T
+    return np.stack([np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y)),
+                     np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0)),
+                     np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))], -1)
+
+
+def from_euler_rpy_many(e):
+    """(N, 3) roll, pitch, yaw [rad] → (N, 4) quaternions (from_euler_rpy's formulae)."""
+    h = 0.5 * np.asarray(e, dtype=float).reshape(-1, 3)
+    cr, cp, cy = np.cos(h).T
+    sr, sp, sy = np.sin(h).T
+    return np.stack([cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+                     cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy], -1)
+
+
 def slerp_many(tq, q, t):
     """Quaternions q (N, 4) at times tq, interpolated (slerp, shorter arc) at times t
     (clamped to [tq[0], tq[-1]])."""

@@ -86,6 +86,21 @@ def test_many_at_once_equal_one_at_a_time():
         assert np.allclose(R, rot.to_rotation(q), atol=1e-12)
     assert np.allclose(rot.from_rotation_many(Rs), qs, atol=1e-9)
     assert np.allclose(rot.many_from_xyzw(rot.many_to_xyzw(qs)), qs)
+    ps = np.array([rot.canonical(rng.normal(size=4)) for _ in range(100)])
+    for q, p, qp, qc, e in zip(qs, ps, rot.mul_many(qs, ps), rot.conj_many(qs),
+                               rot.to_euler_rpy_many(qs)):
+        assert np.allclose(qp, rot.mul(q, p), atol=1e-12)
+        assert np.allclose(qc, rot.conj(q), atol=0)
+        assert np.allclose(e, rot.to_euler_rpy(q), atol=1e-12)
+    assert np.allclose(rot.mul_many(qs[0], ps), [rot.mul(qs[0], p) for p in ps], atol=1e-12)
+    # Euler angles back and forth, at and beyond the gimbal-lock edge (pitch clipped to ±90°)
+    e = np.column_stack([rng.uniform(-3, 3, 100), rng.uniform(-1.5, 1.5, 100),
+                         rng.uniform(-3, 3, 100)])
+    for ei, qi in zip(e, rot.from_euler_rpy_many(e)):
+        assert np.allclose(qi, rot.from_euler_rpy(*ei), atol=1e-12)
+    assert np.allclose(rot.to_euler_rpy_many(rot.from_euler_rpy_many(e)), e, atol=1e-9)
+    assert np.isclose(rot.to_euler_rpy_many(rot.from_euler_rpy_many([[0, np.pi / 2, 0]]))[0, 1],
+                      np.pi / 2)
 
 
 def test_slerp_scalar_and_many():

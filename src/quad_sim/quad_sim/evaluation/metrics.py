@@ -37,14 +37,12 @@ class Series:
 
 def quat_to_euler_deg(q):
     """(N, 4) w x y z → (N, 3) roll, pitch, yaw [deg] (Z-Y-X convention)."""
-    q = np.asarray(q, float).reshape(-1, 4)
-    return np.degrees(np.array([rot.to_euler_rpy(qi) for qi in q]).reshape(-1, 3))
+    return np.degrees(rot.to_euler_rpy_many(q))
 
 
 def euler_deg_to_quat(e):
     """(N, 3) roll, pitch, yaw [deg] → (N, 4) w x y z."""
-    e = np.radians(np.asarray(e, float).reshape(-1, 3))
-    return np.array([rot.from_euler_rpy(*ei) for ei in e]).reshape(-1, 4)
+    return rot.from_euler_rpy_many(np.radians(np.asarray(e, float)))
 
 
 def wrap_deg(a):
@@ -57,10 +55,7 @@ def interpolate(ref: Series, t):
     inside = (t >= ref.t[0]) & (t <= ref.t[-1]) if len(ref) >= 2 else np.zeros(len(t), bool)
     if not inside.any():
         return inside, np.zeros((0, 4))
-    ti = t[inside]
-    i = np.clip(np.searchsorted(ref.t, ti, side='right') - 1, 0, len(ref) - 2)
-    s = (ti - ref.t[i]) / (ref.t[i + 1] - ref.t[i])
-    return inside, np.array([rot.slerp(ref.q[k], ref.q[k + 1], sk) for k, sk in zip(i, s)])
+    return inside, rot.slerp_many(ref.t, ref.q, t[inside])
 
 
 def mean_rotation(qs):
@@ -98,9 +93,8 @@ def align_world(est: Series, ref: Series, t_min=None):
     inside, q_ref = interpolate(ref, est.t[sel])
     if not inside.any():
         return est, rot.IDENTITY.copy(), 0.0
-    w = mean_rotation([rot.mul(qe, rot.conj(qr)) for qe, qr in zip(est.q[sel][inside], q_ref)])
-    w_inv = rot.conj(w)
-    aligned = Series(est.t, [rot.mul(w_inv, q) for q in est.q])
+    w = mean_rotation(rot.mul_many(est.q[sel][inside], rot.conj_many(q_ref)))
+    aligned = Series(est.t, rot.mul_many(rot.conj(w), est.q))
     return aligned, w, float(np.degrees(rot.angle_between(rot.IDENTITY, w)))
 
 
