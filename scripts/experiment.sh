@@ -7,7 +7,7 @@
 # NAME: single_axis | hand_moved | vision_hold | imu_hold  (experiments/NAME.yaml holds the
 # parameters of every node; experiments/NAME.nodes lists the nodes it needs).
 # Lockstep by default (results do not depend on machine load); --realtime paces the sim by
-# the wall clock instead. Writes DIR/NAME/bag (rosbag2, MCAP+zstd), DIR/NAME/logs, and, unless
+# the wall clock instead. Writes DIR/NAME/bag (rosbag2, MCAP), DIR/NAME/logs, and, unless
 # --no-eval, the evaluation into DIR (report.json is merged across experiments).
 # Every process started here is stopped here, by PID.
 set -euo pipefail
@@ -56,7 +56,7 @@ trap 'exit 130' INT TERM
 # every sample the estimators saw (what makes replays reproduce the live run).
 graph_setup "$NAME" 1 "$REALTIME" "$DURATION" "$SEED"
 
-start bag_record quad_sim bag_record -o "$RUN/bag" --zstd --all \
+start bag_record quad_sim bag_record -o "$RUN/bag" --all \
   -x /rosout /parameter_events /vslam/debug_image --ros-args -p use_sim_time:=true
 start_graph "$EXTRA_VSLAM"   # OUTPUTS: recorded from their first message
 # The sim starts the clock once the recorder and the IMU consumers listen to it; before that,

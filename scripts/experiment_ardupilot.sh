@@ -73,7 +73,7 @@ source "$ROOT/scripts/graph.sh"
 trap cleanup EXIT
 trap 'exit 130' INT TERM
 
-start bag_record quad_sim bag_record -o "$RUN/bag" --zstd --all \
+start bag_record quad_sim bag_record -o "$RUN/bag" --all \
   -x /rosout /parameter_events /vslam/debug_image --ros-args -p use_sim_time:=true
 start dcm_node quad_attitude dcm_node --ros-args --params-file "$PARAMS"
 # V-SLAM aligns to the autopilot's attitude (/imu/data of the contract = an attitude on Imu)

@@ -61,7 +61,7 @@ trap cleanup EXIT
 STOP=0
 trap 'STOP=1' INT TERM      # end the recording, then evaluate
 
-start bag_record quad_sim bag_record -o "$RUN/bag" --zstd --all -x "${EXCLUDE[@]}" \
+start bag_record quad_sim bag_record -o "$RUN/bag" --all -x "${EXCLUDE[@]}" \
   --ros-args -p use_sim_time:=true
 REC_PID=${PIDS[-1]}
 if [ -n "$LIVE_PORT" ]; then

@@ -44,7 +44,7 @@ export ROS_LOG_DIR="$RUN/logs/ros"
 source "$ROOT/scripts/procs.sh"
 trap cleanup EXIT
 trap 'exit 130' INT TERM
-start bag_record quad_sim bag_record -o "$RUN/bag" --zstd --all -x /rosout /parameter_events \
+start bag_record quad_sim bag_record -o "$RUN/bag" --all -x /rosout /parameter_events \
   /camera/image_raw /vslam/debug_image --ros-args -p use_sim_time:=true
 start dcm_node quad_attitude dcm_node --ros-args --params-file "$PARAMS"
 start vslam_node quad_vslam vslam_node --ros-args --params-file "$PARAMS"
