@@ -1,5 +1,7 @@
 """camera_node + vslam_node over real topics: monoslam_desk playback, bad frames, services."""
+import glob
 import os
+import pathlib
 import time
 
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped, Quaternion
@@ -39,6 +41,14 @@ def test_desk_playback_and_services(tmp_path):
             'source': os.path.join(DESK, 'frames'), 'rate': 30.0, 'loop': False,
             'calibration_file': os.path.join(DESK, 'camera.yaml')})
         assert status.wait_for(90, timeout=30.0), vs.tail()
+        # the vision path runs ahead of normal processes: every thread at nice -10 (the
+        # default), or, unprivileged, a warning that says so
+        nices = {int(pathlib.Path(f).read_text().rsplit(')', 1)[1].split()[16])
+                 for f in glob.glob(f'/proc/{vs.pid}/task/*/stat')}
+        if os.geteuid() == 0:
+            assert nices == {-10}, nices
+        else:
+            assert 'nice -10 refused' in vs.output(), vs.tail()
         # services
         reset = g.wait_for_service(Trigger, '/vslam_node/reset')
         align = g.wait_for_service(Trigger, '/vslam_node/align_to_imu')

@@ -5,6 +5,7 @@
 - `spin_node(node)`: the spin loop of every node: rclpy's single-threaded dispatch without most
   of its per-wait Python (issue 17).
 - `declare(node, table)`: declare a quad_common.params table, typed, with its ranges.
+- `set_nice(node, nice)`: the process's CPU priority (quad_common.sched), a refusal logged.
 - QoS profiles of docs/CONTRACT.md; `WarnOnce`; message stamps ↔ seconds.
 """
 import faulthandler
@@ -25,6 +26,7 @@ from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerGuardCondition
 from rclpy.subscription import Subscription
 
+from . import sched
 from .stamps import stamp_to_s  # noqa: F401  (the nodes' stamps → seconds)
 
 # Exceptions that mean "the configuration is wrong" while a node is being built.
@@ -82,6 +84,24 @@ class WarnOnce:
         self.seen.add(key)
         self.logger.warning(text + ' (further occurrences are not logged)')
         return True
+
+
+def set_nice(node, nice):
+    """Run every thread of the node's process at CFS nice value `nice` (quad_common.sched).
+    Refused (no CAP_SYS_NICE, or RLIMIT_NICE too low): one warning naming the remedy, and the
+    node goes on at the priority it has. Returns whether `nice` is in effect."""
+    nice = int(nice)
+    err = sched.renice_threads(nice)
+    if err is None:
+        if nice:
+            node.get_logger().info(f'running at nice {nice}')
+        return True
+    node.get_logger().warning(
+        f'nice {nice} refused ({err.strerror}): running at nice {sched.nice_of()}, so on a busy '
+        'CPU its messages wait behind other processes. A priority above normal needs '
+        f'CAP_SYS_NICE or a nice limit (/etc/security/limits.conf: "USER - nice {nice}"); '
+        'parameter nice 0 keeps the normal priority without this warning')
+    return False
 
 
 def s_to_stamp(t):

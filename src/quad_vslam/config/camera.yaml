@@ -11,3 +11,4 @@
     fps: 30.0  # requested device frame rate [Hz]
     loop: true  # restart a file or folder at its end (else stop publishing)
     retry_period: 1.0  # time between attempts to reopen a lost device [s]
+    nice: -10  # CFS nice value of the node's threads: below 0 puts the vision path ahead of normal processes on a busy CPU; needs CAP_SYS_NICE or a nice limit, else a warning and the normal priority

@@ -40,6 +40,7 @@
     map_frame: map  # map frame
     map_publish_every: 5  # publish /vslam/map every n processed frames [count]
     motion_model: constant_velocity  # 'constant_velocity' (the thesis) or 'gyro' (attitude propagated with the bias-estimated /imu/data_raw gyro; /vslam/pose_fast at the IMU rate)
+    nice: -10  # CFS nice value of the node's threads: below 0 puts the vision path ahead of normal processes on a busy CPU; needs CAP_SYS_NICE or a nice limit, else a warning and the normal priority
     gyro_noise: 0.001  # gyro white-noise density in the filter [rad/s/sqrt(Hz)]
     gyro_bias_walk: 0.0001  # gyro bias random walk [rad/s^2/sqrt(Hz)]
     gyro_init_bias_std: 0.1  # initial gyro bias std; MEMS gyros start several deg/s off (EuRoC's ADIS16448: 4.5 deg/s) [rad/s]

@@ -76,6 +76,9 @@ NODE = (
     Param('motion_model', 'constant_velocity', "'constant_velocity' (the thesis) or 'gyro' "
           '(attitude propagated with the bias-estimated /imu/data_raw gyro; /vslam/pose_fast '
           'at the IMU rate)'),
+    Param('nice', -10, "CFS nice value of the node's threads: below 0 puts the vision path "
+          'ahead of normal processes on a busy CPU; needs CAP_SYS_NICE or a nice limit, '
+          'else a warning and the normal priority', '', (-20, 19)),
 )
 MOTION_MODELS = ('constant_velocity', 'gyro')
 
@@ -115,6 +118,9 @@ CAMERA_NODE = (
     Param('loop', True, 'restart a file or folder at its end (else stop publishing)'),
     Param('retry_period', 1.0, 'time between attempts to reopen a lost device', 's',
           (0.05, 60.0)),
+    Param('nice', -10, "CFS nice value of the node's threads: below 0 puts the vision path "
+          'ahead of normal processes on a busy CPU; needs CAP_SYS_NICE or a nice limit, '
+          'else a warning and the normal priority', '', (-20, 19)),
 )
 
 FILTER_DEFAULTS = defaults(FILTER)
