@@ -8,8 +8,9 @@ Per node, over a steady-state window (sim time warmup .. duration - 0.5 s):
   graph's CPU. CPU per message does not depend on the machine's load; wall figures do.
 - V-SLAM: frames answered (/vslam/status stamps that are published frame stamps) of those
   published (camera rate x window), image -> /vslam/pose latency (the pose's DDS reception
-  time at this process minus the image's DDS source time, i.e. its publish time: median, p99)
-  and the node's own processing_time_ms.
+  time at this process minus the image's DDS source time, i.e. its publish time: median, p99),
+  the same to the pose's publish (its source time: without this observer's own scheduling
+  delay) and the node's own processing_time_ms.
 - lockstep: real-time factor (sim s / wall s of the window), wall ms per IMU sample, the
   answers the sim waits for per IMU sample (/motors/command, /vslam/status), and the hops of
   one IMU round trip (publish of /imu/data_raw -> /imu/data -> /motors/command -> next sample)
@@ -325,6 +326,10 @@ def figures(args, probe, pids, start_ns, a, b, out_dir):
     published = {key((anchor + k * 1e9 / CAMERA_HZ) / 1e4) for k in range(k0, k1 + 1)}
     answered = published & {key(s / 1e4) for s in stat}
     lat = [(pose[s][1] - img[s][0]) * 1e-6 for s in pose if s in img]
+    # the same to the pose's publish (its DDS source time, stamped in vslam_node): what the
+    # graph takes, without this observer's own wait to be scheduled (a CPU-bound process
+    # beside delays the observer as much as any other normal-priority subscriber)
+    lat_src = [(pose[s][0] - img[s][0]) * 1e-6 for s in pose if s in img]
     lat_status = [(stat[s][0] - img[s][0]) * 1e-6 for s in stat if s in img]
     from quad_interfaces.msg import VslamStatus
     from rclpy.serialization import deserialize_message
@@ -336,6 +341,7 @@ def figures(args, probe, pids, start_ns, a, b, out_dir):
           'answered_pct': 100.0 * len(answered) / len(published) if published else None,
           'latency_ms_median': pct(lat, 50), 'latency_ms_p99': pct(lat, 99),
           'latency_n': len(lat), 'status_src_ms_median': pct(lat_status, 50),
+          'pose_src_ms_median': pct(lat_src, 50), 'pose_src_ms_p99': pct(lat_src, 99),
           'processing_ms_median': pct(proc, 50), 'processing_ms_p99': pct(proc, 99)}
     # the IMU round trip, hop by hop (DDS source timestamps of the same stamp)
     clk, imu, cmd = in_window('/clock'), in_window('/imu/data'), in_window('/motors/command')
@@ -490,6 +496,9 @@ def print_table(runs):
     row('  image -> pose ms median / p99', [f"{fmt(r['vslam']['latency_ms_median'])} / "
                                             f"{fmt(r['vslam']['latency_ms_p99'])}"
                                             for r in runs])
+    row('  image -> pose published, median / p99', [
+        f"{fmt(r['vslam'].get('pose_src_ms_median'))} / {fmt(r['vslam'].get('pose_src_ms_p99'))}"
+        for r in runs])
     row('  processing ms median / p99', [f"{fmt(r['vslam']['processing_ms_median'])} / "
                                          f"{fmt(r['vslam']['processing_ms_p99'])}"
                                          for r in runs])

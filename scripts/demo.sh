@@ -31,7 +31,7 @@ OUT="$(cd "$OUT" && pwd)"
 rm -f "$OUT/report.json" "$OUT/summary.md"
 echo
 echo "demo: ${#EXPS[@]} experiments, ${total} s of simulated flight in lockstep (640x480 camera"
-echo "      at 60 Hz, IMU at 200 Hz). On a 2-core machine this takes about $(( total / 60 + 1 ))-$(( total * 2 / 60 + 1 )) minutes."
+echo "      at 60 Hz, IMU at 200 Hz). On a 2-core machine this takes about $(( total / 60 ))-$(( total * 3 / 2 / 60 + 1 )) minutes."
 echo "      Output: $OUT"
 echo
 t0=$(date +%s)
