@@ -3,7 +3,7 @@
      on 127.0.0.1 only, and participant announcements every 0.5 s instead of 3 s. A
      participant that joins a running graph (sim_node after the other nodes, a test's probe)
      found its peers' endpoints only after 1.8-2.2 s with the default period, 0.08-0.30 s with
-     this one; the cost is ~1 ms CPU per second per participant (bench/README.md). -->
+     this one; the cost is ~2 ms CPU per second per participant (bench/README.md). -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <profiles>
     <transport_descriptors>

@@ -2,8 +2,7 @@
 
 On a 2-core companion computer the vision path shares its cores with the recorder, the
 estimators and whatever else runs: at the default priority a frame waits behind them
-(bench/README.md, issue 17: image -> pose 7.4 ms median at nice 0, 4.7-5.1 ms at nice -10,
-with the same CPU per frame). A nice value below 0 is the CFS weight the vision path gets
+(bench/README.md, issue 17). A nice value below 0 is the CFS weight the vision path gets
 over normal processes; it needs CAP_SYS_NICE or an RLIMIT_NICE that allows it
 (/etc/security/limits.conf: `USER - nice -10`).
 """

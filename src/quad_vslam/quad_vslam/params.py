@@ -59,6 +59,11 @@ FILTER = (
           (1, 10000)),
 )
 
+# Both nodes of the vision path (quad_common.node.set_nice).
+NICE = Param('nice', -10, "CFS nice value of the node's threads: below 0 puts the vision path "
+             'ahead of normal processes on a busy CPU; needs CAP_SYS_NICE or a nice limit, '
+             'else a warning and the normal priority', '', (-20, 19))
+
 # The node itself (camera mounting, alignment to the IMU, outputs, filter choice).
 NODE = (
     Param('camera_mount_rpy_deg', [0.0, 0.0, 0.0], 'camera mount rotation about body x y z '
@@ -76,9 +81,7 @@ NODE = (
     Param('motion_model', 'constant_velocity', "'constant_velocity' (the thesis) or 'gyro' "
           '(attitude propagated with the bias-estimated /imu/data_raw gyro; /vslam/pose_fast '
           'at the IMU rate)'),
-    Param('nice', -10, "CFS nice value of the node's threads: below 0 puts the vision path "
-          'ahead of normal processes on a busy CPU; needs CAP_SYS_NICE or a nice limit, '
-          'else a warning and the normal priority', '', (-20, 19)),
+    NICE,
 )
 MOTION_MODELS = ('constant_velocity', 'gyro')
 
@@ -118,9 +121,7 @@ CAMERA_NODE = (
     Param('loop', True, 'restart a file or folder at its end (else stop publishing)'),
     Param('retry_period', 1.0, 'time between attempts to reopen a lost device', 's',
           (0.05, 60.0)),
-    Param('nice', -10, "CFS nice value of the node's threads: below 0 puts the vision path "
-          'ahead of normal processes on a busy CPU; needs CAP_SYS_NICE or a nice limit, '
-          'else a warning and the normal priority', '', (-20, 19)),
+    NICE,
 )
 
 FILTER_DEFAULTS = defaults(FILTER)
