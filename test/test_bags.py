@@ -201,8 +201,11 @@ def test_kill_9_then_repair(tmp_path):
         assert started.wait_for(1, timeout=40.0), pub.tail()
         assert started.wait_for(1, timeout=40.0, predicate=lambda m: m.header.stamp.sec >= 500), \
             (len(started), pub.tail())
-        g.kill(rec)             # returns once the process is gone
+        # The wall time the SIGKILL is sent: the recorder runs no code of its own after it. (Taken
+        # after the kill, it also held the reaping of the process, 1.02 s once beside two
+        # CPU-bound processes.)
         killed_wall = time.time()
+        g.kill(rec)             # returns once the process is gone
         assert wait_exit(pub, 30) == 0
         log = json.loads(log_file.read_text())
 
