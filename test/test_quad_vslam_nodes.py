@@ -41,14 +41,16 @@ def test_desk_playback_and_services(tmp_path):
             'source': os.path.join(DESK, 'frames'), 'rate': 30.0, 'loop': False,
             'calibration_file': os.path.join(DESK, 'camera.yaml')})
         assert status.wait_for(90, timeout=30.0), vs.tail()
-        # the vision path runs ahead of normal processes: every thread at nice -10 (the
-        # default), or, unprivileged, a warning that says so
-        nices = {int(pathlib.Path(f).read_text().rsplit(')', 1)[1].split()[16])
-                 for f in glob.glob(f'/proc/{vs.pid}/task/*/stat')}
+        # the vision path runs ahead of normal processes: every thread under SCHED_FIFO at
+        # priority 10 (the default; /proc/PID/task/TID/stat: rt_priority, policy 1 = FIFO),
+        # or, unprivileged, a warning that says so
+        stats = [pathlib.Path(f).read_text().rsplit(')', 1)[1].split()
+                 for f in glob.glob(f'/proc/{vs.pid}/task/*/stat')]
+        sched = {(int(st[37]), int(st[38])) for st in stats}
         if os.geteuid() == 0:
-            assert nices == {-10}, nices
+            assert sched == {(10, 1)}, sched
         else:
-            assert 'nice -10 refused' in vs.output(), vs.tail()
+            assert 'SCHED_FIFO priority 10 refused' in vs.output(), vs.tail()
         # services
         reset = g.wait_for_service(Trigger, '/vslam_node/reset')
         align = g.wait_for_service(Trigger, '/vslam_node/align_to_imu')

@@ -5,7 +5,8 @@
 - `spin_node(node)`: the spin loop of every node: rclpy's single-threaded dispatch without most
   of its per-wait Python (issue 17).
 - `declare(node, table)`: declare a quad_common.params table, typed, with its ranges.
-- `set_nice(node, nice)`: the process's CPU priority (quad_common.sched), a refusal logged.
+- `set_priority(node, rt_priority, nice)`: the process's CPU priority (quad_common.sched),
+  a refusal logged.
 - QoS profiles of docs/CONTRACT.md; `WarnOnce`; message stamps ↔ seconds.
 """
 import faulthandler
@@ -86,22 +87,33 @@ class WarnOnce:
         return True
 
 
-def set_nice(node, nice):
-    """Run every thread of the node's process at CFS nice value `nice` (quad_common.sched).
-    Refused (no CAP_SYS_NICE, or RLIMIT_NICE too low): one warning naming the remedy, and the
-    node goes on at the priority it has. Returns whether `nice` is in effect."""
-    nice = int(nice)
+def set_priority(node, rt_priority, nice):
+    """The CPU priority of the node's process (quad_common.sched): SCHED_FIFO at `rt_priority`
+    (1..99), or with 0, or refused, nice value `nice`. A refusal (no CAP_SYS_NICE, RLIMIT_RTPRIO
+    / RLIMIT_NICE too low) is one warning naming the remedy; the node goes on at the priority it
+    has then. Returns what is in effect: ('fifo', priority), ('nice', value) or None."""
+    log = node.get_logger()
+    rt_priority, nice = int(rt_priority), int(nice)
+    if rt_priority > 0:
+        err = sched.fifo_threads(rt_priority)
+        if err is None:
+            log.info(f'running under SCHED_FIFO at priority {rt_priority}')
+            return ('fifo', rt_priority)
+        log.warning(f'SCHED_FIFO priority {rt_priority} refused ({err.strerror}): it needs '
+                    f'CAP_SYS_NICE or an rtprio limit (/etc/security/limits.conf: "USER - '
+                    f'rtprio {rt_priority}"); parameter rt_priority 0 uses nice alone without '
+                    'this warning')
     err = sched.renice_threads(nice)
     if err is None:
         if nice:
-            node.get_logger().info(f'running at nice {nice}')
-        return True
-    node.get_logger().warning(
+            log.info(f'running at nice {nice}')
+        return ('nice', nice)
+    log.warning(
         f'nice {nice} refused ({err.strerror}): running at nice {sched.nice_of()}, so on a busy '
         'CPU its messages wait behind other processes. A priority above normal needs '
         f'CAP_SYS_NICE or a nice limit (/etc/security/limits.conf: "USER - nice {nice}"); '
         'parameter nice 0 keeps the normal priority without this warning')
-    return False
+    return None
 
 
 def s_to_stamp(t):

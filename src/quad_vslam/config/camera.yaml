@@ -11,4 +11,5 @@
     fps: 30.0  # requested device frame rate [Hz]
     loop: true  # restart a file or folder at its end (else stop publishing)
     retry_period: 1.0  # time between attempts to reopen a lost device [s]
-    nice: -10  # CFS nice value of the node's threads: below 0 puts the vision path ahead of normal processes on a busy CPU; needs CAP_SYS_NICE or a nice limit, else a warning and the normal priority
+    rt_priority: 10  # SCHED_FIFO priority of the node's threads (1..99): a frame is processed ahead of every normal process; 0 = normal scheduling at nice. Needs CAP_SYS_NICE or an rtprio limit, else a warning and nice
+    nice: -10  # nice value of the node's threads when rt_priority is 0 or refused: below 0 weighs the vision path above normal processes; needs CAP_SYS_NICE or a nice limit, else a warning and the normal priority

@@ -40,7 +40,8 @@
     map_frame: map  # map frame
     map_publish_every: 5  # publish /vslam/map every n processed frames [count]
     motion_model: constant_velocity  # 'constant_velocity' (the thesis) or 'gyro' (attitude propagated with the bias-estimated /imu/data_raw gyro; /vslam/pose_fast at the IMU rate)
-    nice: -10  # CFS nice value of the node's threads: below 0 puts the vision path ahead of normal processes on a busy CPU; needs CAP_SYS_NICE or a nice limit, else a warning and the normal priority
+    rt_priority: 10  # SCHED_FIFO priority of the node's threads (1..99): a frame is processed ahead of every normal process; 0 = normal scheduling at nice. Needs CAP_SYS_NICE or an rtprio limit, else a warning and nice
+    nice: -10  # nice value of the node's threads when rt_priority is 0 or refused: below 0 weighs the vision path above normal processes; needs CAP_SYS_NICE or a nice limit, else a warning and the normal priority
     gyro_noise: 0.001  # gyro white-noise density in the filter [rad/s/sqrt(Hz)]
     gyro_bias_walk: 0.0001  # gyro bias random walk [rad/s^2/sqrt(Hz)]
     gyro_init_bias_std: 0.1  # initial gyro bias std; MEMS gyros start several deg/s off (EuRoC's ADIS16448: 4.5 deg/s) [rad/s]

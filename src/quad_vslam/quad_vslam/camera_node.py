@@ -27,7 +27,7 @@ class CameraNode(Node):
     def __init__(self):
         super().__init__('camera_node')
         p = qnode.declare(self, params.CAMERA_NODE)
-        qnode.set_nice(self, p['nice'])
+        qnode.set_priority(self, p['rt_priority'], p['nice'])
         self.source_spec = str(p['source'])
         self.frame_id = str(p['frame_id'])
         self.loop = bool(p['loop'])

@@ -59,10 +59,15 @@ FILTER = (
           (1, 10000)),
 )
 
-# Both nodes of the vision path (quad_common.node.set_nice).
-NICE = Param('nice', -10, "CFS nice value of the node's threads: below 0 puts the vision path "
-             'ahead of normal processes on a busy CPU; needs CAP_SYS_NICE or a nice limit, '
-             'else a warning and the normal priority', '', (-20, 19))
+# Both nodes of the vision path (quad_common.node.set_priority).
+PRIORITY = (
+    Param('rt_priority', 10, "SCHED_FIFO priority of the node's threads (1..99): a frame is "
+          'processed ahead of every normal process; 0 = normal scheduling at nice. Needs '
+          'CAP_SYS_NICE or an rtprio limit, else a warning and nice', '', (0, 99)),
+    Param('nice', -10, "nice value of the node's threads when rt_priority is 0 or refused: "
+          'below 0 weighs the vision path above normal processes; needs CAP_SYS_NICE or a nice '
+          'limit, else a warning and the normal priority', '', (-20, 19)),
+)
 
 # The node itself (camera mounting, alignment to the IMU, outputs, filter choice).
 NODE = (
@@ -81,7 +86,7 @@ NODE = (
     Param('motion_model', 'constant_velocity', "'constant_velocity' (the thesis) or 'gyro' "
           '(attitude propagated with the bias-estimated /imu/data_raw gyro; /vslam/pose_fast '
           'at the IMU rate)'),
-    NICE,
+    *PRIORITY,
 )
 MOTION_MODELS = ('constant_velocity', 'gyro')
 
@@ -121,7 +126,7 @@ CAMERA_NODE = (
     Param('loop', True, 'restart a file or folder at its end (else stop publishing)'),
     Param('retry_period', 1.0, 'time between attempts to reopen a lost device', 's',
           (0.05, 60.0)),
-    NICE,
+    *PRIORITY,
 )
 
 FILTER_DEFAULTS = defaults(FILTER)

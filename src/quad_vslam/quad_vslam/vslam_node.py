@@ -34,7 +34,7 @@ class VslamNode(Node):
     def __init__(self):
         super().__init__('vslam_node')
         p = qnode.declare(self, params.VSLAM_NODE)
-        qnode.set_nice(self, p['nice'])
+        qnode.set_priority(self, p['rt_priority'], p['nice'])
         self.cfg = self._make_config(p)
         self.map_frame = p['map_frame']
         self.align_on_start = bool(p['align_on_start'])
