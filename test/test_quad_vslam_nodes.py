@@ -1,13 +1,12 @@
 """camera_node + vslam_node over real topics: monoslam_desk playback, bad frames, services."""
-import glob
 import os
-import pathlib
 import time
 
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped, Quaternion
 from harness import RosGraph, wait_until
 import numpy as np
 import pytest
+from quad_common import sched
 from quad_interfaces.msg import VslamStatus
 from rclpy.qos import qos_profile_sensor_data, QoSProfile
 from sensor_msgs.msg import CameraInfo, Image, Imu, PointCloud2
@@ -42,13 +41,10 @@ def test_desk_playback_and_services(tmp_path):
             'calibration_file': os.path.join(DESK, 'camera.yaml')})
         assert status.wait_for(90, timeout=30.0), vs.tail()
         # the vision path runs ahead of normal processes: every thread under SCHED_FIFO at
-        # priority 10 (the default; /proc/PID/task/TID/stat: rt_priority, policy 1 = FIFO),
-        # or, unprivileged, a warning that says so
-        stats = [pathlib.Path(f).read_text().rsplit(')', 1)[1].split()
-                 for f in glob.glob(f'/proc/{vs.pid}/task/*/stat')]
-        sched = {(int(st[37]), int(st[38])) for st in stats}
+        # priority 10 (the default), or, unprivileged, a warning that says so
+        fifo = {sched.fifo_priority_of(int(t)) for t in os.listdir(f'/proc/{vs.pid}/task')}
         if os.geteuid() == 0:
-            assert sched == {(10, 1)}, sched
+            assert fifo == {10}, fifo
         else:
             assert 'SCHED_FIFO priority 10 refused' in vs.output(), vs.tail()
         # services

@@ -1,7 +1,7 @@
 """quad_common.sched: every thread reniced or put under SCHED_FIFO, later threads inherit, a
 refusal leaves all as they were; node.set_priority falls back from SCHED_FIFO to nice and logs
-each refusal once with its remedy. The cases that change
-priorities run in a child process (a priority changed in the test runner would stay)."""
+each refusal once with its remedy. The cases that change priorities run in a child process
+(a priority changed in the test runner would stay)."""
 import os
 import subprocess
 import sys
