@@ -20,6 +20,11 @@ def vec3(v: Vector3) -> tuple:
     return (v.x, v.y, v.z)
 
 
+def gyro_known(msg: Imu) -> bool:
+    """False when the sample carries no gyro (REP-145: angular_velocity_covariance[0] = -1)."""
+    return msg.angular_velocity_covariance[0] != -1.0
+
+
 def to_vector3(v) -> Vector3:
     return Vector3(x=float(v[0]), y=float(v[1]), z=float(v[2]))
 

@@ -48,7 +48,7 @@ class DcmNode(Node):
 
     def on_imu(self, msg: Imu):
         state = self.core.on_imu(stamp_to_s(msg.header.stamp), cv.vec3(msg.angular_velocity),
-                                 cv.vec3(msg.linear_acceleration))
+                                 cv.vec3(msg.linear_acceleration), cv.gyro_known(msg))
         self.log()
         if state is not None:
             self.pub.publish(cv.imu_estimate_msg(msg, state, self.cov))

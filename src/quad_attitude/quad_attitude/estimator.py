@@ -4,7 +4,9 @@
 `on_imu(t, gyro, accel) -> DcmState or None` (None: no estimate for this sample), and owns:
 
 * **Input checks.** Non-finite or absurd samples (quad_attitude.dcm.sample_problem, with
-  the configured limits) and a zero magnetic field are dropped.
+  the configured limits) and a zero magnetic field are dropped; so are IMU samples without a
+  gyro (REP-145: angular_velocity_covariance[0] = -1, e.g. an accelerometer-only dataset):
+  the filter integrates the gyro, and zeros in its place would give a wrong attitude.
 * **Start-up.** The attitude is initialised from the mean of the first ``init_average``
   seconds (stamps) of accelerometer and magnetometer samples (tilt and heading), or from the
   accelerometer alone (yaw = 0) if no magnetometer sample came within ``init_mag_wait``.
@@ -90,8 +92,15 @@ class DcmEstimator:
         self.mags.append((t, m))
         return True
 
-    def on_imu(self, t, gyro, accel):
-        """An IMU sample (gyro [rad/s], accel [m/s^2], body): the estimate for it, or None."""
+    def on_imu(self, t, gyro, accel, gyro_known=True):
+        """An IMU sample (gyro [rad/s], accel [m/s^2], body): the estimate for it, or None.
+
+        gyro_known False (the sample has no gyro): refused, with one warning."""
+        if not gyro_known:
+            self._drop('imu:no gyro', '/imu/data_raw: no gyro in the samples '
+                       '(angular_velocity_covariance[0] = -1): refused, no /imu/data is '
+                       'published for them')
+            return None
         problem = dcm.sample_problem(gyro, accel, None, **self.limits)
         if problem:
             self._drop('imu:' + problem, f'/imu/data_raw: {problem}; sample dropped')

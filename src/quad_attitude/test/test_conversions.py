@@ -58,3 +58,12 @@ def test_motor_and_status_messages():
                                  (math.nan, 0.0, -0.1))
     assert s.source_requested == 1 and s.source_active == 0 and s.vision_stale
     assert s.reference.z == 0.3 and s.error.x == 0.0 and s.error.z == -0.1
+
+
+def test_gyro_known_is_false_only_for_the_rep145_marking():
+    msg = Imu()
+    assert cv.gyro_known(msg)                       # covariance 0: unknown covariance
+    msg.angular_velocity_covariance[0] = 1e-6
+    assert cv.gyro_known(msg)
+    msg.angular_velocity_covariance[0] = -1.0      # REP-145: no angular velocity
+    assert not cv.gyro_known(msg)

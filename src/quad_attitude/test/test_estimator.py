@@ -83,6 +83,25 @@ def test_bad_samples_repeated_and_backward_stamps_dropped_once_per_kind():
     assert est.dropped['imu:backwards'] == 2 and est.resets == 0
 
 
+def test_samples_without_gyro_are_refused_with_one_warning():
+    """An accelerometer-only stream (gyro unknown, REP-145) never starts or moves the
+    estimate: with zeros for the gyro the filter would hold a wrong attitude."""
+    est = DcmEstimator(EstimatorConfig(params=dcm.DcmParams(use_mag=False)))
+    accel, _ = body((0.3, 0.0, 0.0))
+    assert all(est.on_imu(round(k * DT, 6), (0.0, 0.0, 0.0), accel, gyro_known=False) is None
+               for k in range(200))
+    assert est.state is None and est.dropped['imu:no gyro'] == 200
+    ev = est.take_events()
+    assert {e.once for e in ev} == {'imu:no gyro'}
+    assert ev[0].text == ('/imu/data_raw: no gyro in the samples (angular_velocity_covariance[0]'
+                          ' = -1): refused, no /imu/data is published for them')
+    # once initialised, a sample without gyro changes nothing either
+    out = feed(est, 2.0, 100, rpy=(0.3, 0.0, 0.0), mag_every=0)
+    state = out[-1][1]
+    assert est.on_imu(2.6, (0.0, 0.0, 0.0), body((0.0, 0.0, 0.0))[0], gyro_known=False) is None
+    assert est.state is state and est.last_t == out[-1][0]
+
+
 def test_backward_jump_beyond_reset_jump_reinitialises():
     est = DcmEstimator(EstimatorConfig(reset_jump=1.0))
     feed(est, 50.0, 100, rpy=(0.0, 0.0, 0.0))
