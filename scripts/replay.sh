@@ -32,7 +32,11 @@ while [ $# -gt 0 ]; do
 done
 [ -n "$NAME" ] || NAME="$(basename "$(dirname "$BAG")")_replay"
 mkdir -p "$OUT"; OUT="$(cd "$OUT" && pwd)"
-RUN="$OUT/$NAME"; rm -rf "$RUN"; mkdir -p "$RUN/logs"
+RUN="$OUT/$NAME"
+case "$BAG/" in
+  "$RUN"/*) echo "replay.sh: the run folder $RUN would hold the bag $BAG: choose another --out or --name" >&2; exit 2 ;;
+esac
+rm -rf "$RUN"; mkdir -p "$RUN/logs"
 # shellcheck source=/dev/null
 source "$ROOT/scripts/env.sh"
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST

@@ -110,3 +110,56 @@ def test_align_world_removes_constant_frame_rotation():
     s = metrics.axis_stats(err)
     for axis in metrics.AXES:
         assert s[axis]['rms_deg'] < 0.1, (axis, s[axis])  # only the 0.05° noise remains
+
+
+def _hand_moved(n=1201, seed=0):
+    t = np.linspace(0, 12, n)
+    rng = np.random.default_rng(seed)
+    ph = rng.uniform(0, 2 * np.pi, 3)
+    e = np.column_stack([30 * np.sin(0.9 * t + ph[0]), 20 * np.sin(1.3 * t + ph[1]),
+                         50 * np.sin(0.5 * t + ph[2])])
+    return t, Rotation.from_euler('ZYX', e[:, ::-1], degrees=True)
+
+
+def test_relative_attitude_in_another_world_with_a_body_rotation():
+    t, truth_r = _hand_moved()
+    truth = metrics.Series(t, wxyz(truth_r))
+    world = Rotation.from_euler('ZYX', [120.0, 10.0, -40.0], degrees=True)
+    X = Rotation.from_euler('ZYX', [3.0, -2.0, 1.0], degrees=True)       # R_truth_est
+    est = metrics.Series(t[::3] + 1e-4, wxyz(world * truth_r[::3] * X))
+    # the absolute comparison sees the other world; the relative attitude does not
+    _, err = metrics.attitude_errors(est, truth)
+    assert metrics.axis_stats(err)['yaw']['rms_deg'] > 20
+    ts, r = metrics.relative_attitude(est, truth, t_min=1.0)
+    assert ts[0] >= 1.0 and r.n == len(ts)
+    assert r.rms_deg < 0.01 and r.max_deg < 0.02
+    block = metrics.relative_block((ts, r))
+    assert block['n'] == r.n and set(block) == {'rms_deg', 'max_deg', 'n', 'mount_rpy_deg'}
+    np.testing.assert_allclose(block['mount_rpy_deg'], [1.0, -2.0, 3.0], atol=0.01)
+    assert metrics.relative_attitude(est, truth, t_min=100.0) is None
+    assert metrics.relative_block(None)['n'] == 0
+
+
+def test_report_relative_attitude_block_summary_and_plot(tmp_path):
+    from quad_sim.evaluation.flight_log import FlightLog
+    from quad_sim.evaluation.report import evaluate, markdown, plot_relative
+    t, truth_r = _hand_moved(601)
+    world = Rotation.from_euler('z', 70.0, degrees=True)
+    log = FlightLog('tum', truth=metrics.Series(t, wxyz(truth_r)))
+    log.estimates['vslam'] = metrics.Series(t[::2], wxyz(world * truth_r[::2]))
+    log.estimates['dcm'] = metrics.Series(t, wxyz(truth_r))
+    rep = evaluate(log, skip_s=1.5)
+    for name in ('vslam', 'dcm'):
+        r = rep['estimators'][name]['relative_attitude']
+        assert r['rms_deg'] < 0.01 and r['n'] > 100, (name, r)
+    assert rep['estimators']['vslam']['vs_truth']['yaw']['rms_deg'] > 60
+    md = markdown({'tum': rep})
+    assert 'Relative attitude vs truth' in md and '| vslam | 0.00 | 0.00 |' in md
+    path = plot_relative(log, rep, tmp_path)
+    assert path.name == 'tum_relative_attitude.png' and path.stat().st_size > 10_000
+    # without a V-SLAM pose: no relative block, no figure
+    del log.estimates['vslam']
+    rep = evaluate(log, skip_s=1.5)
+    assert 'relative_attitude' not in rep['estimators']['dcm']
+    assert 'Relative attitude' not in markdown({'tum': rep})
+    assert plot_relative(log, rep, tmp_path) is None

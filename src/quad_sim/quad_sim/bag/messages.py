@@ -52,12 +52,18 @@ class Messages:
                                                       w=float(w))
 
     def imu(self, ns, gyro, accel, gyro_var=0.0, accel_var=0.0):
+        """gyro None: no gyro (REP-145: angular_velocity zero, its covariance[0] = -1)."""
         ori_cov = np.zeros(9)
         ori_cov[0] = -1.0       # REP-145: no orientation
+        if gyro is None:
+            gyro, gyro_cov = (0.0, 0.0, 0.0), np.zeros(9)
+            gyro_cov[0] = -1.0
+        else:
+            gyro_cov = np.diag([float(gyro_var)] * 3).ravel()
         return self.t['sensor_msgs/msg/Imu'](
             header=self.header(ns, BODY_FRAME), orientation=self.quat(IDENTITY),
             orientation_covariance=ori_cov, angular_velocity=self.vec(gyro),
-            angular_velocity_covariance=np.diag([float(gyro_var)] * 3).ravel(),
+            angular_velocity_covariance=gyro_cov,
             linear_acceleration=self.vec(accel),
             linear_acceleration_covariance=np.diag([float(accel_var)] * 3).ravel())
 
@@ -99,18 +105,22 @@ def quat_of(o):
     return from_xyzw((o.x, o.y, o.z, o.w))
 
 
-def write_bag(out, topics, events, build, storage='mcap', compress=False, progress=None):
+def write_bag(out, topics, events, build, storage='mcap', compress=False, progress=None,
+              custom=None):
     """Write a bag of the contract's topics at `out`; returns {topic: count}.
 
     events: (ns, topic, index) in bag order; build(msgs, ns, topic, index) -> message, with
     msgs a Messages. Header stamps are the builder's; bag time = ns. A failure removes the
-    half-written bag. progress(k, n) is called after each message if given.
+    half-written bag. progress(k, n) is called after each message if given. custom: text
+    entries for the metadata's custom_data.
     """
     store = make_typestore()
     msgs = Messages(store)
     writer = open_writer(out, storage, compress)
     ok = False
     try:
+        for key, value in (custom or {}).items():
+            writer.set_custom_data(key, str(value))
         conns = {t: writer.add_connection(t, TYPES[t], typestore=store,
                                           offered_qos_profiles=[make_qos(*QOS[t])])
                  for t in topics}

@@ -13,7 +13,7 @@ import pathlib
 import sys
 
 from .flight_log import read_flight
-from .report import evaluate, plot, write_report, write_tum
+from .report import evaluate, plot, plot_relative, write_report, write_tum
 from ..bag.common import BagError
 
 
@@ -47,6 +47,10 @@ def main(argv=None):
             write_tum(log, out / 'tum')
             if not args.no_plots:
                 rep['plots'] = [str(f) for f in plot(log, rep, out / 'plots')]
+                rel = plot_relative(log, rep, out / 'plots')
+                for e in rep['estimators'].values():
+                    if rel is not None and 'relative_attitude' in e:
+                        e['relative_attitude']['plot'] = str(rel)
             reports[log.name] = rep
     except BagError as exc:
         print(f'evaluate: {exc}', file=sys.stderr)

@@ -7,6 +7,7 @@ estimate − reference, per axis, wrapped to ±180°.
 from dataclasses import dataclass
 
 import numpy as np
+from quad_common import relative_attitude as rel
 from quad_common import rotations as rot
 
 AXES = ('roll', 'pitch', 'yaw')
@@ -96,6 +97,30 @@ def align_world(est: Series, ref: Series, t_min=None):
     w = mean_rotation(rot.mul_many(est.q[sel][inside], rot.conj_many(q_ref)))
     aligned = Series(est.t, rot.mul_many(rot.conj(w), est.q))
     return aligned, w, float(np.degrees(rot.angle_between(rot.IDENTITY, w)))
+
+
+def relative_attitude(est: Series, ref: Series, t_min=None):
+    """Relative-attitude error of est against ref (quad_common.relative_attitude.error): both
+    taken as motion since est's first sample from t_min inside ref's span, with the fixed
+    rotation X = R_ref_est between the two body frames solved from the data, so that the two
+    worlds may differ (an estimate in its own world against motion capture).
+    Returns (t, quad_common.relative_attitude.RelativeError), or None with fewer than 2
+    samples."""
+    sel = np.ones(len(est), bool) if t_min is None else est.t >= t_min
+    inside, q_ref = interpolate(ref, est.t[sel])
+    if inside.sum() < 2:
+        return None
+    return est.t[sel][inside], rel.error(est.q[sel][inside], q_ref)
+
+
+def relative_block(result):
+    """report.json's relative-attitude figures of relative_attitude()'s result."""
+    if result is None:
+        return {'rms_deg': float('nan'), 'max_deg': float('nan'), 'n': 0,
+                'mount_rpy_deg': [float('nan')] * 3}
+    _, r = result
+    return {'rms_deg': r.rms_deg, 'max_deg': r.max_deg, 'n': r.n,
+            'mount_rpy_deg': [float(v) for v in np.degrees(rot.rotation_to_euler(r.X))]}
 
 
 def stats(err):

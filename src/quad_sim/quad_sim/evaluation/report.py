@@ -4,6 +4,8 @@ import math
 import pathlib
 
 import numpy as np
+from quad_common import relative_attitude as relative
+from quad_common import rotations as rot
 
 from . import metrics
 from .metrics import AXES
@@ -63,6 +65,12 @@ def evaluate(log, skip_s=1.0, settle_s=2.0, control_from_s=0.0):
             if other != name:
                 _, err = metrics.attitude_errors(est, log.estimates[other], t_min=t0 + skip_s)
                 e[f'vs_{other}'] = metrics.axis_stats(err)
+        if _scores_relative(log):
+            # motion since the first scored sample against the truth's, the fixed rotation
+            # between the two body frames solved from the data: the figure when the
+            # estimator's world is not the truth's (real data against motion capture)
+            e['relative_attitude'] = metrics.relative_block(
+                metrics.relative_attitude(est, log.truth, t_min=t0 + skip_s))
         rep['estimators'][name] = e
     if log.status:
         st = log.status
@@ -85,6 +93,11 @@ def evaluate(log, skip_s=1.0, settle_s=2.0, control_from_s=0.0):
     if log.controller and log.truth is not None:
         rep['control'] = control_report(log, settle_s, control_from_s)
     return _clean(rep)
+
+
+def _scores_relative(log):
+    """Whether the relative attitude is reported: a truth and a V-SLAM pose."""
+    return log.truth is not None and len(log.truth) > 1 and 'vslam' in log.estimates
 
 
 def control_report(log, settle_s, from_s=0.0):
@@ -225,6 +238,59 @@ def plot(log, rep, out_dir):
     return files
 
 
+def plot_relative(log, rep, out_dir):
+    """Relative attitude against the truth (motion since the first scored sample, in the
+    truth's body axes: each estimate mapped by its solved rotation X) and its error angle;
+    the figure's path, or None when the report has no relative attitude."""
+    if not _scores_relative(log):
+        return None
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    out_dir = pathlib.Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    t0 = rep['t0']
+    style = {'dcm': ('tab:blue', 'IMU (DCM)'), 'vslam': ('tab:red', 'vision (V-SLAM)'),
+             'autopilot': ('tab:purple', 'autopilot')}
+    fig, axes = plt.subplots(4, 1, figsize=(10, 9.5), sharex=True)
+    truth_drawn = False
+    for name, s in log.estimates.items():
+        res = metrics.relative_attitude(s, log.truth, t_min=t0 + rep['skip_s'])
+        if res is None:
+            continue
+        t, r = res
+        ok = np.isfinite(r.err_deg)
+        _, q_ref = metrics.interpolate(log.truth, t[ok])
+        G = relative.relative(q_ref)
+        E = relative.relative(s.q[np.searchsorted(s.t, t[ok])])
+        mapped = np.einsum('ij,njk,lk->nil', r.X, E, r.X)     # X E Xᵀ: in the truth's axes
+        color, label = style.get(name, ('gray', name))
+        e_truth = np.degrees(np.array([rot.rotation_to_euler(m) for m in G]))
+        e_est = np.degrees(np.array([rot.rotation_to_euler(m) for m in mapped]))
+        for i in range(3):
+            if not truth_drawn:
+                axes[i].plot(t[ok] - t0, e_truth[:, i], 'k-', lw=1.0, label='motion capture')
+            axes[i].plot(t[ok] - t0, e_est[:, i], '-', color=color, lw=0.8, label=label)
+        truth_drawn = True
+        axes[3].plot(t[ok] - t0, r.err_deg[ok], '-', color=color, lw=0.8,
+                     label=f'{label}: rms {r.rms_deg:.2f}°, max {r.max_deg:.2f}°')
+    for i, a in enumerate(AXES):
+        axes[i].set_ylabel(f'{a} since start [deg]')
+    axes[3].set_ylabel('error [deg]')
+    axes[-1].set_xlabel('time [s]')
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+        if ax.lines:
+            ax.legend(loc='upper right', fontsize=8)
+    fig.suptitle(f'{log.name}: relative attitude vs truth (motion since {rep["skip_s"]:g} s, '
+                 'body rotation solved)')
+    fig.tight_layout()
+    path = out_dir / f'{log.name}_relative_attitude.png'
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def _f(x, fmt='{:.2f}'):
     return '—' if x is None else fmt.format(x)
 
@@ -241,6 +307,17 @@ def markdown(reports):
                 cells = [f'{_f(e[key][a]["mean_deg"])} / {_f(e[key][a]["std_deg"])} / '
                          f'{_f(e[key][a]["rms_deg"])}' for a in AXES]
                 lines.append(f'| {est} | {key[3:]} | ' + ' | '.join(cells) + ' |')
+        rel = {est: e['relative_attitude'] for est, e in rep['estimators'].items()
+               if 'relative_attitude' in e}
+        if rel:
+            lines += ['', 'Relative attitude vs truth (the motion since the first scored '
+                      'sample; the fixed rotation between the two body frames solved from '
+                      'the data, so the two worlds may differ):', '',
+                      '| estimator | rms [°] | max [°] | samples | solved rotation roll / '
+                      'pitch / yaw [°] |', '|---|---|---|---|---|']
+            for est, r in rel.items():
+                lines.append(f'| {est} | {_f(r["rms_deg"])} | {_f(r["max_deg"])} | {r["n"]} | '
+                             + ' / '.join(_f(v) for v in r['mount_rpy_deg']) + ' |')
         v = rep['estimators'].get('vslam', {})
         if 'latency_ms' in v:
             tr = v['tracking']
