@@ -2,18 +2,18 @@
 # `python -m quad_vslam.params --write`; edit the table, not this file.
 /vslam_node:
   ros__parameters:
-    max_features: 15  # features in the state at most [count]
-    min_visible: 5  # add features when fewer are predicted visible [count]
-    max_new_per_frame: 4  # features initialised per frame at most [count]
+    max_features: 25  # features in the state at most [count]
+    min_visible: 12  # add features when fewer are predicted visible [count]
+    max_new_per_frame: 6  # features initialised per frame at most [count]
     topup_retry_frames: 4  # frames to wait after a top-up (map not full, enough visible) found no usable corner; 0 = retry every frame [count]
     rho0: 0.1  # initial inverse depth [1/unit]
     rho_var: 0.5  # initial inverse-depth variance [1/unit^2]
-    pixel_var: 0.25  # measurement noise R [px^2]
-    sigma_a: 1.0  # linear acceleration noise [unit/s^2]
+    pixel_var: 1.0  # measurement noise R [px^2]
+    sigma_a: 10.0  # linear acceleration noise [unit/s^2]
     sigma_alpha: 12.0  # angular acceleration noise [rad/s^2]
     noise_dt_ref: 0.03333333333333333  # the noise sigmas hold at this frame interval, scaled as continuous noise at other rates; 0 = the thesis per-frame form [s]
-    init_v_std: 0.05  # initial velocity std [unit/s]
-    init_w_std: 0.05  # initial angular-rate std [rad/s]
+    init_v_std: 3.0  # initial velocity std [unit/s]
+    init_w_std: 1.0  # initial angular-rate std [rad/s]
     patch_half: 10  # patch half size (10 -> 21x21 patches) [px]
     patch_warp: true  # warp patches by the predicted camera rotation
     ncc_min: 0.8  # accept NCC peaks at or above
@@ -33,6 +33,10 @@
     lost_frames: 8  # frames with nothing matched before LOST [count]
     nis_lost: 40.0  # mean NIS above this ...
     nis_lost_frames: 4  # ... for this many frames in a row -> LOST [count]
+    image_time_std: 0.01  # std of when a feature was seen relative to its frame stamp (exposure, rolling-shutter readout, stamp jitter): adds (this x the feature's predicted pixel velocity)^2 along the image motion to the measurement noise; 0 = pixel_var alone (the thesis) [s]
+    image_rotation: true  # measure the rotation rate between consecutive frames by aligning small blurred copies of the whole images (constant-velocity model): the prediction follows sudden turns; false = the thesis prediction
+    image_rotation_std: 0.008  # std of that rotation per frame [rad]
+    image_rotation_max_residual: 0.5  # an alignment that leaves a larger RMS of the normalised intensity difference gives no measurement
     camera_mount_rpy_deg: [0.0, 0.0, 0.0]  # camera mount rotation about body x y z applied to the forward-looking camera_optical mount [deg]
     align_on_start: false  # align a frame's attitude to the /imu/data orientation of its own stamp: the first frame once /imu/data has started (see align_delay)
     align_delay: 0.0  # align_on_start: align at the first frame this long (stamp time) after the first image, once /imu/data has started, so the IMU estimate has settled [s]

@@ -127,7 +127,7 @@ class CameraModel:
             dy = (-J[:, 1, 0] * r[:, 0] + J[:, 0, 0] * r[:, 1]) / det
             xn[:, 0] -= dx
             xn[:, 1] -= dy
-            if np.max(np.abs(r)) < 1e-12:
+            if not np.any(np.abs(r) >= 1e-12):
                 break
         if not jacobian:
             return xn

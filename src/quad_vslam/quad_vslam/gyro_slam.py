@@ -119,7 +119,9 @@ class RobustMatching(slam.ThesisMatching):
         nu = (z - h).ravel()
         PHt = filt.P @ H.T
         S = H @ PHt
-        S[np.diag_indices_from(S)] += filt.cfg.pixel_var
+        Rm = filt.measurement_noise(Hc)
+        for j in range(m):
+            S[2 * j:2 * j + 2, 2 * j:2 * j + 2] += Rm[j]
         sel = ransac.select(nu, H, PHt, S, g.ransac_threshold_px, g.ransac_max_hypotheses,
                             self.rng)
         inl = sel.inliers
@@ -199,11 +201,23 @@ class GyroVslam(slam.Vslam):
             self.x[gm.B_SL] = 0.0
             self.P[gm.B_SL, gm.B_SL] = np.eye(3) * self.gcfg.init_bias_std ** 2
 
+    def _motion_prior(self):
+        """Gyro model: v unknown (zero, initial std); the bias and its covariance are kept."""
+        self.x[gm.V_SL] = 2.2e-16
+        self.P[gm.V_SL, :] = 0.0
+        self.P[:, gm.V_SL] = 0.0
+        self.P[gm.V_SL, gm.V_SL] = np.eye(3) * self.cfg.init_v_std ** 2
+
     def align(self, q_map_body):
         """Make the current (newest IMU time) base_link attitude equal q_map_body."""
         q_map_body = quat.normalize(q_map_body)
         q_cam = self._fast[1][3:7] if self._fast is not None else self.x[3:7]
         self.q_map_W = quat.mul(quat.mul(q_map_body, self.q_body_cam), quat.conj(q_cam))
+
+    def pose_rate(self):
+        """[ṙ, q̇] with the newest bias-corrected gyro rate (the ω slots hold the bias)."""
+        w = (self.imu_w[-1] - self.x[gm.B_SL]) if self.imu_w else -self.x[gm.B_SL]
+        return slam._pose_rate(self.x[3:7], self.x[7:10], w)
 
     def gyro_bias_body(self):
         return self.R_cam_body.T @ self.x[gm.B_SL]

@@ -13,22 +13,22 @@ from quad_common.params import defaults, markdown, Param, replace_block, yaml_te
 
 # The filter (thesis ch. 4): node parameter name = slam.VslamConfig field.
 FILTER = (
-    Param('max_features', 15, 'features in the state at most', 'count', (1, 200)),
-    Param('min_visible', 5, 'add features when fewer are predicted visible', 'count',
+    Param('max_features', 25, 'features in the state at most', 'count', (1, 200)),
+    Param('min_visible', 12, 'add features when fewer are predicted visible', 'count',
           (1, 100)),
-    Param('max_new_per_frame', 4, 'features initialised per frame at most', 'count', (1, 50)),
+    Param('max_new_per_frame', 6, 'features initialised per frame at most', 'count', (1, 50)),
     Param('topup_retry_frames', 4, 'frames to wait after a top-up (map not full, enough '
           'visible) found no usable corner; 0 = retry every frame', 'count', (0, 1000)),
     Param('rho0', 0.1, 'initial inverse depth', '1/unit', (1e-4, 10.0)),
     Param('rho_var', 0.5, 'initial inverse-depth variance', '1/unit^2', (1e-6, 100.0)),
-    Param('pixel_var', 0.25, 'measurement noise R', 'px^2', (1e-4, 100.0)),
-    Param('sigma_a', 1.0, 'linear acceleration noise', 'unit/s^2', (1e-6, 1000.0)),
+    Param('pixel_var', 1.0, 'measurement noise R', 'px^2', (1e-4, 100.0)),
+    Param('sigma_a', 10.0, 'linear acceleration noise', 'unit/s^2', (1e-6, 1000.0)),
     Param('sigma_alpha', 12.0, 'angular acceleration noise', 'rad/s^2', (1e-6, 1000.0)),
     Param('noise_dt_ref', 1.0 / 30.0, 'the noise sigmas hold at this frame interval, scaled '
           'as continuous noise at other rates; 0 = the thesis per-frame form', 's',
           (0.0, 10.0)),
-    Param('init_v_std', 0.05, 'initial velocity std', 'unit/s', (0.0, 100.0)),
-    Param('init_w_std', 0.05, 'initial angular-rate std', 'rad/s', (0.0, 100.0)),
+    Param('init_v_std', 3.0, 'initial velocity std', 'unit/s', (0.0, 100.0)),
+    Param('init_w_std', 1.0, 'initial angular-rate std', 'rad/s', (0.0, 100.0)),
     Param('patch_half', 10, 'patch half size (10 -> 21x21 patches)', 'px', (3, 40)),
     Param('patch_warp', True, 'warp patches by the predicted camera rotation'),
     Param('ncc_min', 0.80, 'accept NCC peaks at or above', '', (0.0, 1.0)),
@@ -57,6 +57,16 @@ FILTER = (
     Param('nis_lost', 40.0, 'mean NIS above this ...', '', (1.0, 1e6)),
     Param('nis_lost_frames', 4, '... for this many frames in a row -> LOST', 'count',
           (1, 10000)),
+    Param('image_time_std', 0.01, 'std of when a feature was seen relative to its frame '
+          "stamp (exposure, rolling-shutter readout, stamp jitter): adds (this x the feature's "
+          'predicted pixel velocity)^2 along the image motion to the measurement noise; 0 = '
+          'pixel_var alone (the thesis)', 's', (0.0, 1.0)),
+    Param('image_rotation', True, 'measure the rotation rate between consecutive frames by '
+          'aligning small blurred copies of the whole images (constant-velocity model): the '
+          'prediction follows sudden turns; false = the thesis prediction'),
+    Param('image_rotation_std', 0.008, 'std of that rotation per frame', 'rad', (1e-5, 1.0)),
+    Param('image_rotation_max_residual', 0.5, 'an alignment that leaves a larger RMS of the '
+          'normalised intensity difference gives no measurement', '', (0.0, 10.0)),
 )
 
 # Both nodes of the vision path (quad_common.node.set_priority).

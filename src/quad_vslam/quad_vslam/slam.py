@@ -24,6 +24,7 @@ import cv2
 import numpy as np
 
 from . import features as feat
+from . import image_rotation as irot
 from . import matching
 from . import measurement as meas
 from . import motion_model as mm
@@ -75,8 +76,20 @@ class VslamConfig:
     lost_frames: int = _D['lost_frames']
     nis_lost: float = _D['nis_lost']
     nis_lost_frames: int = _D['nis_lost_frames']
+    image_time_std: float = _D['image_time_std']
+    image_rotation: bool = _D['image_rotation']
+    image_rotation_std: float = _D['image_rotation_std']
+    image_rotation_max_residual: float = _D['image_rotation_max_residual']
     # camera mounting: rotation of camera_optical in base_link, w-first [-]
     q_body_cam: np.ndarray = field(default_factory=lambda: Q_BODY_CAM_FORWARD.copy())
+
+
+def _pose_rate(q, v, w):
+    """[ṙ, q̇] (7) of a camera moving at v (world) and turning at ω (camera frame)."""
+    out = np.empty(7)
+    out[:3] = v
+    out[3:7] = 0.5 * quat.mul(q, np.array([0.0, w[0], w[1], w[2]]))
+    return out
 
 
 @dataclass(eq=False)
@@ -199,6 +212,9 @@ class Vslam:
         self.warp_failures = 0       # patch warps failed: searched unwarped [count]
         self._next_fid = 0
         self._cell_turn = 0          # round-robin over the detection grid's cells
+        self._aligner = irot.ImageRotation(camera) if self.cfg.image_rotation else None
+        self._small_prev = None      # the previous frame's small image (image_rotation)
+        self.rate_measurements = 0   # image rotations applied [count]
         self._new_state(quat.IDENTITY)
 
     # -- operations ------------------------------------------------------------------------
@@ -231,6 +247,28 @@ class Vslam:
         self.topup_wait = 0          # frames before the next top-up after one found nothing
         self.high_nis_frames = 0
         self.reset_count += 1
+
+    def _anchor(self):
+        """An empty map is anchored at this frame: W stays where it is, the camera pose keeps
+        its value and gets the tiny initial covariance, uncorrelated with the rest (MonoSLAM:
+        the world is the camera where the map starts), and the motion slots get their prior
+        (`_motion_prior`). Without it, the pose covariance grown before the map existed (frames
+        without a usable corner, a gyro integrated before the first frame) would let the first
+        updates move the attitude by the error of their linearisation."""
+        P = self.P
+        P[:7, :] = 0.0
+        P[:, :7] = 0.0
+        P[:7, :7] = np.eye(7) * self.cfg.init_pose_var
+        self._motion_prior()
+
+    def _motion_prior(self):
+        """Constant velocity: v and ω unknown, at zero with the initial stds."""
+        c = self.cfg
+        self.x[7:13] = 2.2e-16
+        self.P[7:13, :] = 0.0
+        self.P[:, 7:13] = 0.0
+        self.P[7:13, 7:13] = np.diag(np.concatenate([np.full(3, c.init_v_std ** 2),
+                                                     np.full(3, c.init_w_std ** 2)]))
 
     def align(self, q_map_body):
         """Make the current base_link attitude equal q_map_body (the thesis's keyboard step)."""
@@ -286,7 +324,9 @@ class Vslam:
         self.check_image(image)
         if self.t_prev is not None and not t > self.t_prev:
             raise ValueError(f'frame time {t} is not after the previous one {self.t_prev}')
+        dt = t - self.t_prev if self.t_prev is not None else 0.0
         self.predict(t)
+        self.measure_rotation(image, dt)
         res = self.correct(t, image, debug)
         self.t_prev = t              # also after a re-initialisation (LOST) inside correct
         res.processing_time_ms = (time.perf_counter() - t0) * 1e3
@@ -308,12 +348,53 @@ class Vslam:
                        c.noise_dt_ref)
         self.t_prev = t
 
+    def measure_rotation(self, image, dt):
+        """The rotation since the previous frame, from the whole images (image_rotation),
+        as a measurement of the predicted ω: in the constant-velocity model the rotation over
+        the interval is q((ω + Ω)Δt) and the predicted ω' = ω + Ω (eq. 4.10), so
+        ω' ≈ log(R)/Δt, with the std image_rotation_std/Δt; the prediction's correlation
+        between ω' and q' moves the predicted attitude with it, before the active search."""
+        if self._aligner is None:
+            return
+        small = self._aligner.small(image)
+        prev, self._small_prev = self._small_prev, small
+        if prev is None or small is None or not dt > 0.0:
+            return
+        w = mm.W_SL
+        R0 = quat.to_rotation(quat.from_rotvec(self.x[w] * dt))
+        est = self._aligner.estimate(prev, small, R0)
+        if est is None or not est.residual <= self.cfg.image_rotation_max_residual:
+            return
+        z = quat.to_rotvec(quat.from_rotation(est.R)) / dt
+        P = self.P
+        S = P[w, w] + np.eye(3) * (self.cfg.image_rotation_std / dt) ** 2
+        try:
+            L = np.linalg.cholesky(S)
+        except np.linalg.LinAlgError:
+            self.update_failures += 1
+            return
+        PHt = P[:, w].copy()                            # n × 3
+        Kt = np.linalg.solve(L.T, np.linalg.solve(L, PHt.T))
+        K = Kt.T
+        self.x += K @ (z - self.x[w])
+        # Joseph form, expanded as in ekf_update
+        KHP = K @ PHt.T
+        P -= KHP
+        P -= KHP.T
+        P += (K @ S) @ Kt
+        P += P.T
+        P *= 0.5
+        self._normalize_quaternion()
+        self.rate_measurements += 1
+
     def correct(self, t, image, debug=False):
         """Everything after the prediction to time t: search, update, map management,
         divergence check, new features. Returns the FrameResult (no processing time)."""
         c = self.cfg
         res = FrameResult(t, self.status, None, None, None)
         self.policy.begin_frame(self)
+        if not self.feats and self.status != TRACKING:
+            self._anchor()
 
         # -- predict measurements and search ------------------------------------------------
         sr = self._search(image)
@@ -322,8 +403,17 @@ class Vslam:
         n_match = int(np.count_nonzero(ok))
         res.features_predicted = n_vis
         res.features_matched = n_match
+        rebuilt = 0
         if n_match:
             self.search_fail_frames = 0
+        elif self.status == INITIALIZING and self.feats:
+            # A map that has never matched (its first frame blurred, dark or covered, or the
+            # motion beyond its first search regions) holds no attitude worth keeping: it is
+            # rebuilt on this frame.
+            rebuilt = len(self.feats)
+            self._delete(list(self.feats))
+            self._anchor()
+            vis, uvp, ok, n_vis = [], np.zeros((0, 2)), np.zeros(0, bool), 0
         elif n_vis:
             self.search_fail_frames += 1
         if n_match:
@@ -333,7 +423,7 @@ class Vslam:
                                sr.H_cam[ok], [sr.H_feat[i] for i in ii])
 
         # -- map management ----------------------------------------------------------------
-        removed = 0
+        removed = rebuilt
         for k, f in enumerate(vis):
             f.attempts += 1
             if ok[k]:
@@ -397,8 +487,8 @@ class Vslam:
         res.update_failures = self.update_failures
         res.warp_failures = self.warp_failures
         if debug:
-            res.debug = FrameDebug(np.array([f.fid for f in vis], dtype=int), uvp, sr.S, ok,
-                                   sr.uv_meas, uv_new)
+            res.debug = FrameDebug(np.array([f.fid for f in sr.feats], dtype=int), sr.uv_pred,
+                                   sr.S, sr.matched, sr.uv_meas, uv_new)
         return self.policy.end_frame(self, res)
 
     def count_as_failed(self, feats):
@@ -448,9 +538,29 @@ class Vslam:
             sl = slice(f.offset, f.offset + f.dim)
             cross = Hc7[j] @ P[:7, sl] @ Hf[j].T
             S[j] += cross + cross.T + Hf[j] @ P[sl, sl] @ Hf[j].T
-        S[:, 0, 0] += self.cfg.pixel_var
-        S[:, 1, 1] += self.cfg.pixel_var
+        S += self.measurement_noise(Hc)
         return S
+
+    def measurement_noise(self, Hc):
+        """R_i (K×2×2) [px²]: pixel_var·I plus (image_time_std · u̇_i)(…)ᵀ, u̇_i the feature's
+        predicted pixel velocity. A real frame is not one instant: exposure (motion blur),
+        rolling-shutter readout and the jitter of its stamp each put a pixel where the feature
+        was some milliseconds off the stamp, i.e. uncertain along the image motion in
+        proportion to its speed; at rest R is the thesis's pixel_var·I."""
+        k = Hc.shape[0]
+        R = np.zeros((k, 2, 2))
+        R[:, 0, 0] = self.cfg.pixel_var
+        R[:, 1, 1] = self.cfg.pixel_var
+        st = self.cfg.image_time_std
+        if st > 0.0 and k:
+            ud = Hc[:, :, :7] @ self.pose_rate()                 # K×2 [px/s]
+            R += (st * st) * ud[:, :, None] * ud[:, None, :]
+        return R
+
+    def pose_rate(self):
+        """d/dt of the pose slots [r, q] (7) under the motion model (constant velocity:
+        ṙ = v, q̇ = ½ q ⊗ (0, ω))."""
+        return _pose_rate(self.x[3:7], self.x[7:10], self.x[10:13])
 
     def _templates(self, feats):
         """Search templates, warped by the predicted rotation since first sight if needed."""
@@ -524,7 +634,9 @@ class Vslam:
         P = self.P
         PHt = P @ H.T                                   # n × 2m
         S = H @ PHt
-        S[np.diag_indices_from(S)] += self.cfg.pixel_var
+        Rm = self.measurement_noise(Hc)
+        for j in range(m):
+            S[2 * j:2 * j + 2, 2 * j:2 * j + 2] += Rm[j]
         try:
             L = np.linalg.cholesky(S)
         except np.linalg.LinAlgError:

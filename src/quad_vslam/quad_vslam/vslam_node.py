@@ -178,6 +178,10 @@ class VslamNode(Node):
         t = qnode.stamp_to_s(msg.header.stamp)
         if self.last_imu_raw is not None and t == self.last_imu_raw:
             return                      # a re-published sample
+        if msg.angular_velocity_covariance[0] == -1.0:
+            self._warn_once('imu_raw_nogyro', '/imu/data_raw carries no gyro (angular_velocity_'
+                            'covariance[0] = -1): the gyro-aided model gets no samples from it')
+            return
         w = conv.vector3_to_array(msg.angular_velocity)
         try:
             fp = self.vslam.add_imu(t, w)

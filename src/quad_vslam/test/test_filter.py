@@ -176,7 +176,10 @@ def test_divergence_detection_and_reinit():
 def test_cartesian_conversion_runs():
     cam = CameraModel(320, 240, 250.0, 250.0, 159.5, 119.5)
     scene = BoxScene(cam)
-    cfg = slam.VslamConfig(cartesian_conversion=True, linearity_threshold=0.5)
+    # a slow, smooth motion seen in noise-free renders: the thesis' motion and pixel noise,
+    # so that the depths converge within the 75 frames
+    cfg = slam.VslamConfig(cartesian_conversion=True, linearity_threshold=0.5, sigma_a=1.0,
+                           init_v_std=0.05, pixel_var=0.25)
     v = slam.Vslam(cam, cfg)
     for k in range(75):
         # translate sideways so that depths become observable

@@ -133,11 +133,14 @@ def test_real_image_rotation_sequences(size, profile):
 
 
 @needs_euroc
-def test_motion_beyond_the_search_regions_ends_in_lost_not_in_a_wrong_map():
-    """A yaw swing that starts at 200 °/s from rest: the constant-velocity prediction
-    misses every feature. The filter must report LOST (so vslam_node re-initialises on the
-    IMU attitude), not re-seed its map at the unverified attitude and report TRACKING
-    with a 20° error, as it did before."""
+@pytest.mark.parametrize('image_rotation', [False, True])
+def test_motion_beyond_the_search_regions_is_followed_or_lost_never_wrong(image_rotation):
+    """A yaw swing that starts at 200 °/s from rest. The constant-velocity prediction alone
+    (image_rotation off) misses every feature: the filter must report LOST (so vslam_node
+    re-initialises on the IMU attitude), not re-seed its map at the unverified attitude and
+    report TRACKING with a 20° error. With the whole-image rotation measured before the
+    search (the default) the prediction follows the swing: TRACKING throughout, within 4°
+    (2.6° measured at the swing's fastest, 6.7° between frames)."""
     rs = pytest.importorskip('quad_sim.rotation_sequence')
     img, K, D = rs.load_euroc_cam0(os.path.join(EUROC, '..'))
     amp, w = np.radians(30.0), np.radians(200.0) / np.radians(30.0)
@@ -151,15 +154,20 @@ def test_motion_beyond_the_search_regions_ends_in_lost_not_in_a_wrong_map():
                               noise_std=2.0, seed=1)
     c = seq.camera
     cam = camera_model.CameraModel.from_camera_info(c.width, c.height, np.ravel(c.K), c.D)
-    v = slam.Vslam(cam, slam.VslamConfig())
-    states = []
+    v = slam.Vslam(cam, slam.VslamConfig(image_rotation=image_rotation))
+    states, errs = [], []
     for t, image, R in seq.frames():
         r = v.feed_frame(t + 1.0, image)
         states.append(r.state)
         err = np.degrees((_rot(r.q_map_body).inv() * Rotation.from_matrix(R)).magnitude())
         assert not (r.state == slam.TRACKING and r.features_matched and err > 5.0
                     and slam.LOST not in states), f'tracking {err:.1f} deg off before LOST'
-    assert slam.LOST in states
+        errs.append(err)
+    if image_rotation:
+        assert states[-1] == slam.TRACKING and slam.LOST not in states
+        assert max(errs) < 4.0, max(errs)
+    else:
+        assert slam.LOST in states
 
 
 @needs_desk
