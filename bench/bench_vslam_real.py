@@ -21,6 +21,20 @@ Every configuration (rows, see SETUPS) runs on the same frames, generated or rea
   desk      the MonoSLAM desk sequence (../shared/data/monoslam_desk): 1000 real hand-held
             320x240 frames at 30 Hz, rational_polynomial lens, no truth and no IMU: LOST
             count, mean features matched, frames with no match.
+  tum       TUM RGB-D fr1_rpy, first 12 s (../shared/data/tum_fr1_rpy_first_half): 360 real
+            hand-held 640x480 Kinect frames at ~30 Hz, fast rotation (up to ~180 deg/s, motion
+            blur, rolling shutter), mocap truth of the camera. A fresh estimator per start
+            (0 s and each whole second to 9 s) fed the frames from there to the end, scored from
+            its first estimate as relative attitude (quad_common.relative_attitude: estimate
+            and truth each relative to that frame, the fixed camera -> estimate rotation solved
+            from the data): RMS / max per start, frames estimated, ms per frame, worst start.
+            Our rows with q_body_cam = identity (body = camera); the gyro row gets
+            quad_common.tum.synthesize_gyro (truth rate + MEMS noise / bias / clock offset,
+            seed 0). Peers on the same frames, in lockstep with ours: OpenCV KLT visual
+            odometry chained frame to frame, (a) essential matrix + recoverPose, (b) a
+            rotation-only RANSAC of the bearings (KltVo); and pycolmap incremental SfM of
+            every 2nd frame, intrinsics fixed, one reconstruction per window of
+            --colmap-starts (an offline upper bound; cached in ~/.cache/quad_vslam_bench).
   timing    wall time per frame at 752x480 (EuRoC frames, and the 752x480 rotation sequences
             pooled): median, p90 and the ratio to 'no texture tests' measured in the same run.
             Per-frame time = the feed_frame call, plus for the gyro row the add_imu calls of
@@ -28,29 +42,34 @@ Every configuration (rows, see SETUPS) runs on the same frames, generated or rea
             run_filters), so load from other processes falls on every row alike.
 
 Errors are the angle of the body-frame error rotation (estimate^-1 * truth) in degrees; RMS
-and max from T_SKIP = 0.5 s on; roll / pitch / yaw = RMS of its components about the body
-x / y / z axes. LOST = frames the filter reported LOST (it then re-initialises its map
-and carries on from the attitude it had).
+and max from T_SKIP = 0.5 s on (tum: relative attitude from the first estimate, as above);
+roll / pitch / yaw = RMS of its components about the body x / y / z axes. LOST = frames the
+filter reported LOST (it then re-initialises its map and carries on from the attitude it had).
 
     python bench/bench_vslam_real.py [--quick] [--one-core] [--only NAME[,NAME...]]
-                                     [--json FILE]
+                                     [--no-colmap] [--colmap-starts S,S,...|all] [--json FILE]
 
---only takes section names (euroc, rotation, swing, desk) and/or configuration keys (thesis,
+--only takes section names (euroc, rotation, swing, desk, tum) and/or configuration keys (thesis,
 before+ransac+c2f, default, default+ransac, default+ransac+c2f, gyro); ratios to the thesis
 filter need the thesis row in the run. Figures go to out/bench/vslam_real.json (or --json).
-A full run takes ~3-4 min on one core, --quick ~1.5 min; generating the sequences costs
-~20 ms per frame (~130 ms with motion blur), so each is generated once for all rows.
+The sections before tum take ~3-4 min on one core, --quick ~1.5 min; tum (the same with
+--quick) ~2-3 min once COLMAP's result is cached, and filling the cache ~8 min more (features
+and matching ~1.5 min, mapping the 0 / 3 / 6 s windows ~4 / 2.5 / 1.5 min, one thread).
+Generating the sequences costs ~20 ms per frame (~130 ms with motion blur), so each is
+generated once for all rows.
 """
 import argparse
 import dataclasses
 import gc
 import glob
+import hashlib
 import json
 import os
 import platform
 import shutil
 import subprocess
 import sys
+import tempfile
 import time
 
 import cv2
@@ -61,8 +80,11 @@ import yaml
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(ROOT, 'src', 'quad_vslam'))
 sys.path.insert(0, os.path.join(ROOT, 'src', 'quad_sim'))
+sys.path.insert(0, os.path.join(ROOT, 'src', 'quad_common'))
 
-from quad_sim import rotation_sequence as rs  # noqa: E402, I100
+from quad_common import relative_attitude  # noqa: E402, I100
+from quad_common import tum  # noqa: E402
+from quad_sim import rotation_sequence as rs  # noqa: E402
 from quad_vslam import calibration  # noqa: E402
 from quad_vslam import gyro_slam  # noqa: E402
 from quad_vslam import quaternion as quat  # noqa: E402
@@ -78,7 +100,7 @@ T_SKIP = 0.5          # errors are scored from this time on [s]
 T_OFFSET = 1.0        # synthetic sequences are stamped t + 1 s (a clock not starting at 0) [s]
 IMU_RATE = 200.0      # synthetic gyro rate [Hz]
 PIN_ENV = 'BENCH_VSLAM_REAL_PINNED'
-SECTIONS = ('euroc', 'rotation', 'swing', 'desk')
+SECTIONS = ('euroc', 'rotation', 'swing', 'desk', 'tum')
 
 # reference figures (quoted by the issue) and its targets
 REFERENCES = (
@@ -432,6 +454,413 @@ def desk_section(setups, quick, log):
     return out
 
 
+# -- TUM RGB-D fr1_rpy ----------------------------------------------------------------------
+TUM = os.path.join(DATA, 'tum_fr1_rpy_first_half')
+TUM_STARTS = tuple(float(s) for s in range(10))   # window starts after the first frame [s]
+TUM_GYRO = tum.SyntheticGyro(seed=0)    # the gyro row's gyro: truth rate + MEMS errors
+TUM_IMU_LEAD = 0.05    # a window's gyro samples start this long before its first frame [s]
+NO_MOTION = 'no motion at all'
+
+
+def load_tum():
+    """Frames [(t from the first frame [s], mono8)], camera, truth (w-first attitude of the
+    camera in the mocap world at each frame), synthetic gyro (t [s], rates (M, 3) in camera
+    optical axes [rad/s]), its constant bias (3,) [rad/s], and the truth's rate per frame
+    [deg/s]."""
+    seq = tum.load(TUM)
+    (fx, fy, cx, cy), dist = tum.FREIBURG['freiburg1']
+    t0 = float(seq.frame_t[0])
+    frames = [(float(t - t0), cv2.imread(p, cv2.IMREAD_GRAYSCALE))
+              for t, p in zip(seq.frame_t, seq.frame_paths)]
+    h, w = frames[0][1].shape
+    camera = CameraModel(w, h, fx, fy, cx, cy, np.asarray(dist, float))
+    truth = seq.truth_at(seq.frame_t)
+    ti, gyro, bias = tum.synthesize_gyro(seq, TUM_GYRO)
+    rate = np.degrees(np.linalg.norm(tum.truth_rates(seq.truth_t, seq.truth_q, seq.frame_t),
+                                     axis=1))
+    return seq, frames, camera, truth, (ti - t0, gyro), bias, rate
+
+
+def kabsch(a, b, w=None):
+    """The rotation R minimising sum w_i |b_i - R a_i|^2 over the rows of a, b (N, 3)."""
+    w = np.ones(len(a)) if w is None else w
+    u, _, vt = np.linalg.svd((b * w[:, None]).T @ a)
+    return u @ np.diag([1.0, 1.0, np.linalg.det(u @ vt)]) @ vt
+
+
+def rotation_ransac(a, b, threshold, rng, hypotheses=200, min_inliers=8):
+    """A pure rotation R with b ~ R a between unit bearings a, b (N, 3): RANSAC over Kabsch
+    fits of 2-point samples, inliers = angle(b, R a) < threshold [rad], then three rounds of
+    Kabsch on the inliers. (R, inlier count), or (None, count) with fewer than min_inliers."""
+    n = len(a)
+    if n < max(2, min_inliers):
+        return None, 0
+    cos_thr = np.cos(threshold)
+    ij = rng.integers(0, n, size=(hypotheses, 2))
+    cos_pair = np.abs(np.sum(a[ij[:, 0]] * a[ij[:, 1]], axis=1))
+    ij = ij[(ij[:, 0] != ij[:, 1]) & (cos_pair < 0.9999)]   # two distinct bearings a sample
+    if not len(ij):
+        return None, 0
+    u, _, vt = np.linalg.svd(np.einsum('hki,hkj->hij', b[ij], a[ij]))   # sum b a^T
+    d = np.linalg.det(u @ vt)
+    u[:, :, 2] *= d[:, None]
+    R = u @ vt                                        # (H, 3, 3), b = R a
+    count = np.sum(np.einsum('hij,nj,ni->hn', R, a, b) > cos_thr, axis=1)
+    best = int(np.argmax(count))
+    if count[best] < min_inliers:
+        return None, int(count[best])
+    R = R[best]
+    for _ in range(3):
+        m = np.sum(b * (a @ R.T), axis=1) > cos_thr
+        if m.sum() < min_inliers:
+            return None, int(m.sum())
+        R = kabsch(a[m], b[m])
+    return R, int(m.sum())
+
+
+@dataclasses.dataclass
+class PeerResult:
+    """What run_filters reads of a FrameResult."""
+    q_map_body: np.ndarray       # camera attitude since the first frame, w-first; NaN: none
+    state: int                   # slam.TRACKING, or slam.LOST when the step failed
+    features_matched: int        # inliers of the step [count]
+    processing_time_ms: float
+
+
+class KltVo:
+    """OpenCV frame-to-frame visual odometry, chained: KLT (calcOpticalFlowPyrLK, 21 px
+    window, 4 levels) of goodFeaturesToTrack corners, new corners detected away from the
+    tracked ones when fewer than MIN_TRACKS are left; points undistorted to normalised
+    coordinates (cv2.undistortPoints); per frame pair the rotation from
+
+      'essential'  cv2.findEssentialMat (RANSAC, THRESHOLD_PX) + cv2.recoverPose
+                   (chirality over points up to DISTANCE baselines away), or
+      'rotation'   rotation_ransac on the unit bearings (2-point Kabsch samples),
+
+    chained: R_0k = R_0(k-1) R_(k-1)k. A step with fewer than MIN_INLIERS RANSAC inliers is not
+    estimated (NaN for that frame); the chain goes on from the last estimate."""
+
+    MAX_CORNERS = 300          # corners tracked at most [count]
+    MIN_TRACKS = 150           # fewer tracks left: new corners detected [count]
+    QUALITY = 0.01             # goodFeaturesToTrack qualityLevel [-]
+    MIN_DISTANCE = 10          # between corners [px]
+    THRESHOLD_PX = 1.0         # RANSAC inlier threshold (findEssentialMat's default) [px]
+    MIN_INLIERS = 8            # [count]
+    HYPOTHESES = 200           # rotation-only RANSAC samples [count]
+    DISTANCE = 1000.0          # recoverPose distanceThresh [baselines]
+
+    def __init__(self, camera, method, seed=0):
+        if method not in ('essential', 'rotation'):
+            raise ValueError(f'method: essential or rotation, got {method!r}')
+        self.method = method
+        self.K = np.array([[camera.fx, 0.0, camera.cx], [0.0, camera.fy, camera.cy],
+                           [0.0, 0.0, 1.0]])
+        self.D = np.asarray(camera.dist, float)
+        self.threshold = self.THRESHOLD_PX / (0.5 * (camera.fx + camera.fy))   # normalised
+        self.rng = np.random.default_rng(seed)
+        self.R = np.eye(3)                              # R_0k of the newest frame
+        self.prev = None
+        self.pts = np.zeros((0, 1, 2), np.float32)
+
+    def _normalised(self, p):
+        crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 30, 1e-10)
+        return cv2.undistortPoints(p.reshape(-1, 1, 2).astype(np.float64), self.K, self.D,
+                                   criteria=crit).reshape(-1, 2)
+
+    def _detect(self, image):
+        n = self.MAX_CORNERS - len(self.pts)
+        mask = np.full(image.shape, 255, np.uint8)
+        for x, y in self.pts.reshape(-1, 2):
+            cv2.circle(mask, (int(round(x)), int(round(y))), self.MIN_DISTANCE, 0, -1)
+        new = cv2.goodFeaturesToTrack(image, n, self.QUALITY, self.MIN_DISTANCE, mask=mask)
+        if new is not None:
+            self.pts = np.concatenate([self.pts, new.astype(np.float32).reshape(-1, 1, 2)])
+
+    def _step(self, a, b):
+        """R_k(k-1) (b = R a) from normalised points a (frame k-1), b (frame k); inliers."""
+        if len(a) < self.MIN_INLIERS:
+            return None, len(a)
+        if self.method == 'rotation':
+            ra = np.c_[a, np.ones(len(a))]
+            rb = np.c_[b, np.ones(len(b))]
+            return rotation_ransac(ra / np.linalg.norm(ra, axis=1)[:, None],
+                                   rb / np.linalg.norm(rb, axis=1)[:, None], self.threshold,
+                                   self.rng, self.HYPOTHESES, self.MIN_INLIERS)
+        E, mask = cv2.findEssentialMat(a, b, np.eye(3), cv2.RANSAC, 0.999, self.threshold)
+        n = 0 if mask is None else int(mask.sum())
+        if E is None or E.shape[0] < 3 or n < self.MIN_INLIERS:
+            return None, n
+        # chirality over points up to DISTANCE baselines away: the overload without it keeps
+        # only those within 50, which under a rotation-dominant motion is almost none, and
+        # then often returns the twisted rotation (180 deg off)
+        out = cv2.recoverPose(E[:3], a, b, np.eye(3), distanceThresh=self.DISTANCE,
+                              mask=mask)
+        return out[1], n
+
+    def feed_frame(self, t, image):
+        t0 = time.perf_counter()
+        ok, n = True, 0
+        if self.prev is not None:
+            R = None
+            if len(self.pts):
+                p1, st, _ = cv2.calcOpticalFlowPyrLK(self.prev, image, self.pts, None,
+                                                     winSize=(21, 21), maxLevel=3)
+                h, w = image.shape
+                q = p1.reshape(-1, 2)
+                good = ((st.ravel() == 1) & (q[:, 0] >= 0) & (q[:, 1] >= 0)
+                        & (q[:, 0] <= w - 1) & (q[:, 1] <= h - 1))
+                R, n = self._step(self._normalised(self.pts[good]), self._normalised(p1[good]))
+                self.pts = p1[good]
+            if R is None:
+                ok = False
+            else:
+                self.R = self.R @ R.T
+        if len(self.pts) < self.MIN_TRACKS:
+            self._detect(image)
+        self.prev = image
+        q = quat.from_rotation(self.R) if ok else np.full(4, np.nan)
+        return PeerResult(q, slam.TRACKING if ok else slam.LOST, n,
+                          (time.perf_counter() - t0) * 1e3)
+
+
+@dataclasses.dataclass
+class PeerSetup:
+    """A peer in run_filters' place of a Setup (KltVo)."""
+    name: str
+    key: str
+    col: str
+    method: str
+    needs_imu = False
+
+    def build(self, camera, q_body_cam=None):
+        return KltVo(camera, self.method)
+
+    def describe(self):
+        return {'filter': 'KltVo', 'method': self.method, 'max_corners': KltVo.MAX_CORNERS,
+                'min_tracks': KltVo.MIN_TRACKS, 'threshold_px': KltVo.THRESHOLD_PX,
+                'recoverpose_distance': KltVo.DISTANCE}
+
+
+TUM_PEERS = (PeerSetup('KLT + essential matrix', 'klt-e', 'KLT-E', 'essential'),
+             PeerSetup('KLT + rotation only', 'klt-r', 'KLT-R', 'rotation'))
+
+
+def score_relative(q_est, q_truth):
+    """Relative attitude from the first estimated frame (rows of q_est NaN = not estimated):
+    {'rms', 'max' [deg] (None with < 2 estimates), 'estimated' (fraction of the frames),
+    'first' (index of the first estimate), 'scored'}."""
+    q_est = np.asarray(q_est, float)
+    ok = np.all(np.isfinite(q_est), axis=1)
+    out = {'estimated': float(ok.mean()) if len(ok) else 0.0, 'frames': int(len(ok)),
+           'rms': None, 'max': None, 'first': None, 'scored': int(ok.sum())}
+    if ok.sum() < 2:
+        return out
+    k0 = int(np.argmax(ok))
+    e = relative_attitude.error(q_est[k0:], np.asarray(q_truth, float)[k0:])
+    out.update(rms=e.rms_deg, max=e.max_deg, first=k0, scored=e.n)
+    return out
+
+
+def window_start(t, start):
+    """Index of the first frame at or after start [s] (t from the first frame)."""
+    return int(np.searchsorted(np.asarray(t) + 1e-9, start))
+
+
+def tum_section(setups, colmap, log):
+    """Every configuration and the KLT peers, fresh from each start in TUM_STARTS to the end,
+    in lockstep (run_filters); COLMAP on the windows of the starts in colmap (None: no COLMAP
+    row), scored the same way."""
+    t0 = time.perf_counter()
+    seq, frames, camera, truth, (ti, gyro), bias, rate = load_tum()
+    t = np.array([f[0] for f in frames])
+    rows = list(setups) + list(TUM_PEERS)
+    out = {'frames': len(frames), 'width': camera.width, 'height': camera.height,
+           'duration_s': float(t[-1]), 'starts': list(TUM_STARTS),
+           'rate_dps': {'median': float(np.median(rate)),
+                        'p95': float(np.percentile(rate, 95)), 'max': float(rate.max())},
+           'gyro': {**dataclasses.asdict(TUM_GYRO), 'bias_dps': float(np.degrees(
+               np.linalg.norm(bias))), 'axes': 'camera optical = body (q_body_cam identity)'},
+           'imu_lead_s': TUM_IMU_LEAD, 'configs': {NO_MOTION: {'starts': {}}}}
+    out['configs'].update({r.name: {'starts': {}, '_ms': []} for r in rows})
+    for start in TUM_STARTS:
+        k0 = window_start(t, start)
+        win = frames[k0:]
+        m = ti >= win[0][0] - TUM_IMU_LEAD
+        runs = run_filters(rows, camera, win, (ti[m], gyro[m]), q_body_cam=quat.IDENTITY)
+        ident = np.tile(quat.IDENTITY, (len(win), 1))
+        out['configs'][NO_MOTION]['starts'][start] = score_relative(ident, truth[k0:])
+        for name, run in runs.items():
+            q = run.q.copy()
+            q[run.state == slam.LOST] = np.nan
+            c = out['configs'][name]
+            c['starts'][start] = {**score_relative(q, truth[k0:]), 'lost': run.lost}
+            c['_ms'] += run.ms.tolist()
+        log(f'tum: start {start:.0f} s ({len(win)} frames), all configs in '
+            f'{time.perf_counter() - t0:.0f} s')
+    for name, c in out['configs'].items():
+        if '_ms' in c:
+            c['ms_median'] = float(np.median(c['_ms']))
+    if colmap is not None:
+        try:
+            res = colmap_tum(seq, truth, t, colmap, log)
+        except ImportError as e:
+            log(f'tum: no COLMAP row ({e}; scripts/setup.sh --bench installs pycolmap)')
+        else:
+            out['colmap'] = res['info']
+            out['configs'][COLMAP_ROW] = res['row']
+    log(f'tum: done in {time.perf_counter() - t0:.0f} s')
+    return out
+
+
+# -- COLMAP on TUM (offline structure from motion) ------------------------------------------
+COLMAP_ROW = 'COLMAP (offline SfM)'
+COLMAP_STARTS = (0.0, 3.0, 6.0)     # default windows [s]; --colmap-starts
+COLMAP_SETTINGS = {
+    'every': 2,                      # every 2nd frame (the even frames of the sequence)
+    'camera_model': 'FULL_OPENCV',   # fx fy cx cy k1 k2 p1 p2 k3 k4 k5 k6, k4..k6 = 0
+    'max_extra_param': 10.0,         # COLMAP's 1.0 is below k3 = 1.16: then no model at all
+    'refine_intrinsics': False,      # focal length, principal point and distortion fixed
+    'sift_max_features': 8192,
+    'sequential_overlap': 10,        # each image matched to the next 10 (quadratic: + 2^k)
+    'threads': 1,
+    'seed': 0,
+}
+
+
+def _cache_dir():
+    base = os.environ.get('XDG_CACHE_HOME') or os.path.join(os.path.expanduser('~'), '.cache')
+    return os.path.join(base, 'quad_vslam_bench')
+
+
+def colmap_key(names, paths, camera_params, settings, version):
+    """Hex digest of everything a COLMAP result depends on: the images' names and bytes, the
+    calibration, the settings and the pycolmap version."""
+    h = hashlib.sha256(json.dumps({'camera': list(camera_params), 'settings': settings,
+                                   'version': version}, sort_keys=True).encode())
+    for name, path in zip(names, paths):
+        h.update(name.encode())
+        with open(path, 'rb') as f:
+            h.update(hashlib.sha256(f.read()).digest())
+    return h.hexdigest()
+
+
+def _colmap_options(pycolmap, camera_params, cfg):
+    reader = pycolmap.ImageReaderOptions()
+    reader.camera_model = cfg['camera_model']
+    reader.camera_params = ','.join(repr(float(v)) for v in camera_params)
+    extract = pycolmap.FeatureExtractionOptions()
+    extract.num_threads = cfg['threads']
+    extract.sift.max_num_features = cfg['sift_max_features']
+    match = pycolmap.FeatureMatchingOptions()
+    match.num_threads = cfg['threads']
+    pairing = pycolmap.SequentialPairingOptions()
+    pairing.overlap = cfg['sequential_overlap']
+    pairing.num_threads = cfg['threads']
+    mapping = pycolmap.IncrementalPipelineOptions()
+    mapping.num_threads = mapping.mapper.num_threads = cfg['threads']
+    mapping.random_seed = mapping.mapper.random_seed = cfg['seed']
+    mapping.triangulation.random_seed = cfg['seed']
+    mapping.max_extra_param = cfg['max_extra_param']
+    mapping.mapper.max_extra_param = cfg['max_extra_param']
+    mapping.triangulation.max_extra_param = cfg['max_extra_param']
+    refine = cfg['refine_intrinsics']
+    mapping.ba_refine_focal_length = mapping.ba_refine_principal_point = refine
+    mapping.ba_refine_extra_params = refine
+    mapping.mapper.abs_pose_refine_focal_length = refine
+    mapping.mapper.abs_pose_refine_extra_params = refine
+    mapping.extract_colors = False
+    return reader, extract, match, pairing, mapping
+
+
+def colmap_tum(seq, truth, t, starts, log):
+    """pycolmap on the TUM frames: SIFT features of every 2nd frame and sequential matching
+    once (one database), then a fresh incremental reconstruction of each window (the even
+    frames from the start to the end, intrinsics fixed), scored like the other rows from the
+    window's first registered image; an image not registered (or in a smaller model than the
+    largest) is not estimated. Cached under ~/.cache/quad_vslam_bench, keyed on the images,
+    calibration, settings and pycolmap version."""
+    import pycolmap   # only here: the rest of the bench runs without it
+    cfg = COLMAP_SETTINGS
+    idx = np.arange(0, len(seq.frame_paths), cfg['every'])
+    paths = [seq.frame_paths[k] for k in idx]
+    names = [os.path.basename(p) for p in paths]
+    image_dir = os.path.dirname(paths[0])
+    (fx, fy, cx, cy), (k1, k2, p1, p2, k3) = tum.FREIBURG['freiburg1']
+    params = (fx, fy, cx, cy, k1, k2, p1, p2, k3, 0.0, 0.0, 0.0)
+    key = colmap_key(names, paths, params, cfg, pycolmap.__version__)
+    cache = os.path.join(_cache_dir(), f'colmap_tum_{key[:16]}')
+    os.makedirs(cache, exist_ok=True)
+    db = os.path.join(cache, 'database.db')
+    prep_file = os.path.join(cache, 'prep.json')
+    pycolmap.logging.minloglevel = 2      # errors only
+    reader, extract, match, pairing, _ = _colmap_options(pycolmap, params, cfg)
+    prep_cached = os.path.exists(prep_file)
+    if prep_cached:
+        with open(prep_file) as f:
+            prep = json.load(f)
+        log(f'colmap: features and matches cached ({cache})')
+    else:
+        if os.path.exists(db):
+            os.remove(db)                 # left by an interrupted run
+        t0 = time.perf_counter()
+        pycolmap.extract_features(db, image_dir, image_names=names,
+                                  camera_mode=pycolmap.CameraMode.SINGLE,
+                                  reader_options=reader, extraction_options=extract,
+                                  device=pycolmap.Device.cpu)
+        t1 = time.perf_counter()
+        log(f'colmap: SIFT features of {len(names)} images in {t1 - t0:.0f} s')
+        pycolmap.match_sequential(db, matching_options=match, pairing_options=pairing,
+                                  device=pycolmap.Device.cpu)
+        t2 = time.perf_counter()
+        log(f'colmap: sequential matching in {t2 - t1:.0f} s')
+        prep = {'images': len(names), 'extract_s': t1 - t0, 'match_s': t2 - t1,
+                'date': time.strftime('%Y-%m-%d %H:%M:%S')}
+        with open(prep_file, 'w') as f:
+            json.dump(prep, f, indent=1)
+    prep_ms = 1e3 * (prep['extract_s'] + prep['match_s']) / prep['images']
+    row = {'starts': {}, '_ms': []}
+    cached = []
+    for start in starts:
+        win_file = os.path.join(cache, f'window_{start:g}.json')
+        k0 = window_start(t, start)
+        sel = np.flatnonzero(idx >= k0)
+        wnames = [names[i] for i in sel]
+        if os.path.exists(win_file):
+            with open(win_file) as f:
+                w = json.load(f)
+            cached.append(start)
+        else:
+            t0 = time.perf_counter()
+            opts = _colmap_options(pycolmap, params, cfg)[4]
+            opts.image_names = wnames
+            with tempfile.TemporaryDirectory() as tmp:
+                recs = pycolmap.incremental_mapping(db, image_dir, tmp, options=opts)
+            map_s = time.perf_counter() - t0
+            models = sorted((r for r in recs.values()), key=lambda r: -r.num_reg_images())
+            q = {}
+            if models:
+                for im in models[0].images.values():
+                    if im.has_pose:
+                        R = im.cam_from_world().rotation.inverse()   # world <- camera
+                        xyzw = np.asarray(R.quat, float)
+                        q[im.name] = [float(xyzw[3]), *map(float, xyzw[:3])]
+            w = {'names': wnames, 'models': [int(r.num_reg_images()) for r in models],
+                 'q': q, 'map_s': map_s, 'date': time.strftime('%Y-%m-%d %H:%M:%S')}
+            with open(win_file, 'w') as f:
+                json.dump(w, f, indent=1)
+            log(f'colmap: window from {start:g} s, {len(wnames)} images: models '
+                f'{w["models"]}, mapped in {map_s:.0f} s')
+        q_est = np.array([w['q'].get(n, [np.nan] * 4) for n in wnames], float)
+        row['starts'][start] = {**score_relative(q_est, truth[idx[sel]]),
+                                'models': w['models'], 'map_s': w['map_s']}
+        row['_ms'].append(prep_ms + 1e3 * w['map_s'] / len(wnames))
+    row['ms_median'] = float(np.median(row['_ms']))
+    info = {'settings': cfg, 'version': pycolmap.__version__, 'cache': cache, 'prep': prep,
+            'prep_cached': prep_cached, 'cached_windows': cached, 'starts': list(starts),
+            'prep_ms_per_image': prep_ms}
+    return {'row': row, 'info': info}
+
+
 # -- printing -------------------------------------------------------------------------------
 W = 24   # width of the configuration column
 
@@ -449,14 +878,16 @@ def _met(ok):
 
 
 def revision():
-    """Commit of the tree, with the uncommitted files of the filter / sequence code if any."""
-    def git(*cmd):
+    """Commit of the tree, with the uncommitted files of the filter / sequence / scoring code
+    if any."""
+    def git(*cmd):   # porcelain lines start with a status column that may be a space
         return subprocess.run(['git', '-C', ROOT, *cmd], capture_output=True, text=True,
-                              timeout=10).stdout.strip()
+                              timeout=10).stdout.rstrip()
     try:
-        head = git('rev-parse', '--short', 'HEAD')
+        head = git('rev-parse', '--short', 'HEAD').strip()
         dirty = [x[3:] for x in git('status', '--porcelain', '--', 'src/quad_vslam/quad_vslam',
-                                    'src/quad_sim/quad_sim').splitlines()]
+                                    'src/quad_sim/quad_sim',
+                                    'src/quad_common/quad_common').splitlines()]
     except (OSError, subprocess.SubprocessError):
         return 'unknown'
     if not head:
@@ -608,6 +1039,99 @@ def print_desk(res):
     sys.stdout.flush()
 
 
+def _tum_starts(c):
+    """{start (float): stats} of a TUM row (keys are strings after a JSON round trip)."""
+    return {float(k): v for k, v in c['starts'].items()}
+
+
+def _tum_worst(c):
+    """(RMS, start) of a row's worst start (None RMS = too few estimates: worst of all)."""
+    st = _tum_starts(c)
+    return max(((np.inf if v['rms'] is None else v['rms'], s) for s, v in st.items()),
+               default=(None, None))
+
+
+def _tum_mean_ratio(c, peer):
+    """Mean RMS of row c over the starts both rows scored / the peer's mean over them."""
+    a, b = _tum_starts(c), _tum_starts(peer)
+    common = [s for s in a if s in b and a[s]['rms'] is not None and b[s]['rms'] is not None]
+    if not common:
+        return None
+    return _ratio(np.mean([a[s]['rms'] for s in common]),
+                  np.mean([b[s]['rms'] for s in common]))
+
+
+def print_tum(res):
+    r, g = res['rate_dps'], res['gyro']
+    starts = res['starts']
+    print(f'\nTUM RGB-D fr1_rpy, first {res["duration_s"]:.1f} s: {res["frames"]} real hand-held '
+          f'frames {res["width"]}x{res["height"]} at ~30 Hz (motion blur, rolling shutter), '
+          f'truth rate median {r["median"]:.0f} / p95 {r["p95"]:.0f} / max {r["max"]:.0f} '
+          'deg/s; mocap truth')
+    print('  a fresh estimator from each start [s after the first frame] to the end, scored '
+          'from its own first estimate as relative attitude (quad_common.relative_attitude: '
+          'estimate')
+    print('  and truth each relative to that frame, the fixed camera -> estimate rotation '
+          'solved from the data) [deg]; frames LOST (ours), failed steps (KLT) and images not '
+          'registered (COLMAP)')
+    print('  are not estimated and left out; all our rows: VslamConfig(q_body_cam=identity), '
+          'other fields as in the configuration table')
+    print(f'  gyro row: synthetic gyro (quad_common.tum.synthesize_gyro, seed {g["seed"]}): '
+          f'truth rate + {g["bias_dps"]:.2f} deg/s bias, walk {g["bias_walk"]:g}, noise '
+          f'{g["noise_density"]:g} rad/s/sqrt(Hz), {1e3 * g["offset_s"]:.0f} ms clock offset, '
+          f'{g["rate_hz"]:.0f} Hz, camera axes')
+    if 'colmap' in res:
+        c = res['colmap']
+        print(f'  {COLMAP_ROW}: pycolmap {c["version"]}, every {c["settings"]["every"]}nd frame, '
+              f'{c["settings"]["camera_model"]} calibration fixed, one fresh reconstruction '
+              'per window (starts ' + ', '.join(f'{s:g}' for s in c['starts'])
+              + ' s), largest model; ms = (features + matching) per image + mapping per '
+              'window image')
+        cached = ', '.join(f'{x:g}' for x in c['cached_windows'])
+        print(f'  COLMAP times: features {c["prep"]["extract_s"]:.0f} s + matching '
+              f'{c["prep"]["match_s"]:.0f} s for {c["prep"]["images"]} images (run of '
+              f'{c["prep"]["date"]}), mapping per window ' + ', '.join(
+                  f'{float(k):g} s: {v["map_s"]:.0f} s' for k, v in
+                  res['configs'][COLMAP_ROW]['starts'].items())
+              + f'; read from the cache {c["cache"]}: '
+              + ('features and matches' if c['prep_cached'] else 'nothing')
+              + (f', windows {cached}' if cached else ''))
+    ref = res['configs'].get(THESIS, {}).get('ms_median')
+    for what, label in (('rms', 'RMS'), ('max', 'max')):
+        print(f'{label + " [deg] from start":{W}s}' + ''.join(f'{f"{s:g} s":>7s}' for s in starts)
+              + (f'{"est %":>7s}{"LOST":>6s}{"ms":>8s}{"x thes":>7s}' if what == 'rms' else ''))
+        for name, c in res['configs'].items():
+            st = _tum_starts(c)
+            line = f'{name:{W}s}' + ''.join(_f(st.get(s, {}).get(what), '.2f', 7) for s in starts)
+            if what == 'rms' and 'ms_median' in c:
+                est = 100.0 * np.mean([v['estimated'] for v in st.values()])
+                lost = (str(sum(v['lost'] for v in st.values()))
+                        if all('lost' in v for v in st.values()) else '-')
+                line += (f'{est:7.1f}{lost:>6s}{c["ms_median"]:8.2f}'
+                         f'{_f(_ratio(c["ms_median"], ref), ".2f", 7)}')
+            print(line)
+    print('  est % = frames estimated, mean over the starts; LOST = frames over all starts '
+          '(ours; KLT: failed steps); ms = wall time per frame, median over all starts '
+          '(gyro row: + its add_imu calls)')
+    peers = [n for n in (TUM_PEERS[0].name, TUM_PEERS[1].name, COLMAP_ROW)
+             if n in res['configs']]
+    cols = {TUM_PEERS[0].name: 'x KLT-E', TUM_PEERS[1].name: 'x KLT-R', COLMAP_ROW: 'x COLMAP'}
+    print('\nTUM worst start per row; x PEER = mean RMS over the starts both rows scored / '
+          "the peer's mean RMS over them")
+    print(f'{"config":{W}s} {"worst RMS":>9s} {"start":>5s} {"max":>6s} {"est %":>6s} '
+          f'{"mean RMS":>8s}' + ''.join(f'{cols[p]:>9s}' for p in peers))
+    for name, c in res['configs'].items():
+        worst, s = _tum_worst(c)
+        st = _tum_starts(c)
+        v = st.get(s, {})
+        rms = [x['rms'] for x in st.values() if x['rms'] is not None]
+        wtxt = 'fail' if worst == np.inf else f'{worst:.2f}'
+        print(f'{name:{W}s} {wtxt:>9s} {s:5g} {_f(v.get("max"), ".2f", 6)} '
+              f'{100 * v.get("estimated", 0):6.1f} {_f(np.mean(rms) if rms else None, ".2f", 8)}'
+              + ''.join(_f(_tum_mean_ratio(c, res['configs'][p]), '.2f', 9) for p in peers))
+    sys.stdout.flush()
+
+
 def timing(results, setups):
     """Per-frame wall time at 752x480: EuRoC, and the 752x480 rotation sequences pooled."""
     pools = {}
@@ -655,9 +1179,9 @@ def print_verdict(results, tm, setups):
     print('\ntargets per configuration (worst rotation = the rotation sequence with the '
           'largest RMS; L = LOST frames over all rotation sequences)')
     print(f'{"config":{W}s} {"EuRoC RMS":>14s}   {"worst rotation RMS":37s} {"desk LOST":>11s} '
-          f'{"ms at 752x480":>14s}')
+          f'{"ms at 752x480":>14s} {"TUM worst RMS":>14s}')
     for s in setups:
-        cells = ['-', '-', '-', '-']
+        cells = ['-', '-', '-', '-', '-']
         if 'euroc' in results:
             r = results['euroc']['configs'][s.name]['rms']
             cells[0] = f'{r:7.3f} {_met(r <= TARGET_EUROC)}'
@@ -674,8 +1198,13 @@ def print_verdict(results, tm, setups):
         meds = [tm[p][s.name]['median'] for p in ('euroc', 'rotation752') if p in tm]
         if meds:
             cells[3] = f'{max(meds):7.2f} {_met(max(meds) <= TARGET_MS)}'
-        print(f'{s.name:{W}s} {cells[0]:>14s}   {cells[1]:37s} {cells[2]:>11s} {cells[3]:>14s}')
-    print('  ms at 752x480 = the larger of the EuRoC and rotation 752 medians')
+        if 'tum' in results:
+            worst, start = _tum_worst(results['tum']['configs'][s.name])
+            cells[4] = 'fail' if worst == np.inf else f'{worst:.2f} ({start:g} s)'
+        print(f'{s.name:{W}s} {cells[0]:>14s}   {cells[1]:37s} {cells[2]:>11s} {cells[3]:>14s} '
+              f'{cells[4]:>14s}')
+    print('  ms at 752x480 = the larger of the EuRoC and rotation 752 medians; TUM worst RMS = '
+          'the largest RMS over the TUM starts [deg] (its start)')
 
 
 # -- main -----------------------------------------------------------------------------------
@@ -714,6 +1243,11 @@ def main():
     ap.add_argument('--only', default='',
                     help='comma-separated sections (' + ', '.join(SECTIONS)
                     + ') and/or configs (' + ', '.join(s.key for s in SETUPS) + ')')
+    ap.add_argument('--no-colmap', action='store_true',
+                    help='tum: without the COLMAP row (pycolmap, minutes unless cached)')
+    ap.add_argument('--colmap-starts', default=','.join(f'{s:g}' for s in COLMAP_STARTS),
+                    help='tum: the COLMAP windows, starts [s] among '
+                    + ','.join(f'{s:g}' for s in TUM_STARTS) + ', or all')
     ap.add_argument('--json', default=os.path.join(ROOT, 'out', 'bench', 'vslam_real.json'),
                     help='write all figures here')
     args = ap.parse_args()
@@ -725,6 +1259,10 @@ def main():
         os.execve(taskset, [taskset, '-c', '0', sys.executable, os.path.abspath(__file__)]
                   + sys.argv[1:], dict(os.environ, **{PIN_ENV: '1'}))
     sections, setups = select(args.only)
+    colmap_starts = (TUM_STARTS if args.colmap_starts == 'all'
+                     else tuple(float(x) for x in args.colmap_starts.split(',') if x.strip()))
+    if not set(colmap_starts) <= set(TUM_STARTS):
+        sys.exit(f'--colmap-starts: starts among {", ".join(f"{s:g}" for s in TUM_STARTS)}')
     t_start = time.perf_counter()
 
     def log(msg):
@@ -749,6 +1287,9 @@ def main():
     if 'desk' in sections:
         results['desk'] = desk_section(setups, args.quick, log)
         print_desk(results['desk'])
+    if 'tum' in sections:
+        results['tum'] = tum_section(setups, None if args.no_colmap else colmap_starts, log)
+        print_tum(results['tum'])
     tm = timing(results, setups)
     print_timing(tm, setups)
     print_verdict(results, tm, setups)
