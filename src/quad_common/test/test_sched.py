@@ -12,7 +12,16 @@ import pytest
 PRE = ('import os, threading\n'
        'from quad_common import sched\n'
        'stop = threading.Event()\n'
-       'threading.Thread(target=stop.wait, daemon=True).start()\n')
+       'threading.Thread(target=stop.wait, daemon=True).start()\n'
+       # a thread just joined may still be listed in /proc/self/task while the kernel ends it
+       'def of_each_thread(f):\n'
+       '    out = set()\n'
+       '    for tid in sched.thread_ids():\n'
+       '        try:\n'
+       '            out.add(f(tid))\n'
+       '        except ProcessLookupError:\n'
+       '            pass\n'
+       '    return sorted(out)\n')
 
 
 def run_child(body):
@@ -31,7 +40,7 @@ def test_every_thread_and_later_ones_get_the_nice_value():
         seen = []
         after = threading.Thread(target=lambda: seen.append(sched.nice_of()))
         after.start(); after.join()
-        print(base, sorted({sched.nice_of(t) for t in sched.thread_ids()}), seen)
+        print(base, of_each_thread(sched.nice_of), seen)
     """)
     base, rest = out.split(' ', 1)
     assert rest.strip() == f'[{int(base) + 5}] [{int(base) + 5}]'
@@ -49,7 +58,7 @@ def test_every_thread_and_later_ones_run_under_sched_fifo():
         seen = []
         after = threading.Thread(target=lambda: seen.append(sched.fifo_priority_of()))
         after.start(); after.join()
-        print(sorted({sched.fifo_priority_of(t) for t in sched.thread_ids()}), seen)
+        print(of_each_thread(sched.fifo_priority_of), seen)
     """)
     assert out.strip() == '[3] [3]'
 
@@ -61,8 +70,8 @@ def test_a_refused_priority_changes_no_thread():
         base = sched.nice_of()
         print(type(sched.renice_threads(base - 5)).__name__,
               type(sched.fifo_threads(3)).__name__,
-              sorted({(sched.nice_of(t), sched.fifo_priority_of(t))
-                      for t in sched.thread_ids()}) == [(base, 0)])
+              of_each_thread(lambda t: (sched.nice_of(t), sched.fifo_priority_of(t)))
+              == [(base, 0)])
     """)
     assert out.split() == ['PermissionError', 'PermissionError', 'True']
 
