@@ -15,6 +15,39 @@ def main(path):
     for name in ('vision_hold', 'imu_hold', 'single_axis'):
         if exps.get(name, {}).get('control'):
             control(name, exps[name]['control'])
+    for name, what in REAL:
+        if name in exps:
+            real(name, what, exps[name].get('estimators', {}))
+
+
+REAL = (('euroc_v101', 'EuRoC V1_01 micro, a real MAV before take-off (camera ~0.2 deg turned)'),
+        ('tum_fr1_rpy', 'TUM fr1_rpy, a real hand-held camera turning at up to 180 deg/s'))
+
+
+def real(name, what, est):
+    """A real recording replayed: each estimator's relative attitude (motion since the start
+    against the motion capture's, the mount solved) and its absolute roll/pitch."""
+    print(f'{name} ({what}):')
+    if not est:
+        print('  no estimator output')
+    for key, label in (('vslam', 'V-SLAM'), ('dcm', 'DCM')):
+        e = est.get(key)
+        if not e:
+            continue
+        r = e.get('relative_attitude') or {}
+        vt = e.get('vs_truth', {})
+        tr = e.get('tracking') or {}
+        track = (f', TRACKING {100 * tr["tracking_fraction"]:.0f} % of {tr["frames"]} frames, '
+                 f'{tr["lost_frames"]} LOST') if tr else ''
+        # roll / pitch against the truth mean something only with a gravity reference: the
+        # DCM's, which V-SLAM is aligned to; without it V-SLAM's world is its first frame
+        absolute = (f'; roll / pitch rms vs truth {f(vt.get("roll", {}).get("rms_deg"))} / '
+                    f'{f(vt.get("pitch", {}).get("rms_deg"))} deg') if 'dcm' in est else ''
+        print(f'  {label:6s} relative attitude rms / max {f(r.get("rms_deg"))} / '
+              f'{f(r.get("max_deg"))} deg{absolute}{track}')
+    if 'dcm' not in est:
+        print('  (no gyro in this recording: dcm_node publishes nothing; bag_import '
+              '--synthetic-gyro adds one made from the truth)')
 
 
 def hand_moved(hm):
