@@ -35,6 +35,9 @@ from quad_vslam.calibration import load_calibration  # noqa: E402
 from quad_vslam.camera_model import CameraModel  # noqa: E402
 
 DESK = '/work/shared/data/monoslam_desk'
+# median per-frame goals at 640x480 [ms] by map size: the thesis's 15 features, the default
+# (slam.VslamConfig().max_features, one core), 30 features within a 60 Hz frame
+FRAME_GOALS = {15: 8.0, slam.VslamConfig().max_features: 5.0, 30: 16.7}
 
 
 def render_sequence(n=300, rate=60.0):
@@ -301,13 +304,13 @@ def main():
         print(f'{len(frames)} frames 640x480 from {source}')
     if 'frames' in sections:
         result['frames'] = {}
-        for nf in (15, 30):
+        for nf in FRAME_GOALS:
             r, _ = time_frames(model, frames, qs, rate, {'max_features': nf})
             result['frames'][nf] = r
         print('\nper-frame processing (feed_frame), 640x480')
         print(f'{"features":>8s} {"median":>8s} {"p90":>8s} {"max":>8s} {"matched":>8s} '
               f'{"map":>5s} {"goal":>7s}')
-        for nf, goal in ((15, 8.0), (30, 16.7)):
+        for nf, goal in FRAME_GOALS.items():
             r = result['frames'][nf]
             print(f'{nf:8d} {r["median_ms"]:8.2f} {r["p90_ms"]:8.2f} {r["max_ms"]:8.2f} '
                   f'{r["matched_median"]:8.1f} {r["map_median"]:5.0f} '

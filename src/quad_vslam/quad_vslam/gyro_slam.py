@@ -172,6 +172,7 @@ class GyroVslam(slam.Vslam):
         self._bias_keep = None      # (b, P_bb) carried over a reset
         self.frames_late_dropped = 0
         super().__init__(camera, config, RobustMatching(self.gcfg))
+        self._aligner = None        # the gyro measures the rotation between frames
         self.R_cam_body = quat.to_rotation(self.q_body_cam).T
 
     # -- operations ------------------------------------------------------------------------
