@@ -10,6 +10,7 @@ import shutil
 import sqlite3
 import time
 
+from geometry_msgs.msg import PoseStamped
 from harness import RosGraph, wait_exit, wait_until
 import numpy as np
 import pytest
@@ -19,7 +20,7 @@ from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.qos import qos_profile_sensor_data, QoSProfile
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import get_types_from_msg, get_typestore, Stores
-from sensor_msgs.msg import CameraInfo, Image
+from sensor_msgs.msg import CameraInfo, Image, Imu
 
 DESK = '/work/shared/data/monoslam_desk'
 
@@ -154,6 +155,57 @@ def test_camera_info_with_zeros_then_valid(tmp_path):
         out = vs.output()
         assert out.count('camera info rejected') == 1, out
         assert 'no valid camera matrix' in out
+
+
+def test_gyro_model_refuses_samples_without_a_gyro(tmp_path):
+    """vslam_node, motion_model gyro: /imu/data_raw samples that carry no gyro (REP-145:
+    angular_velocity_covariance[0] = -1, as an accelerometer-only recording is imported)
+    feed nothing into the filter: one warning, no /vslam/pose_fast from them, the node keeps
+    running; a sample with a gyro then gives a fast pose."""
+    with RosGraph(tmp_path) as g:
+        fast = g.collect('/vslam/pose_fast', PoseStamped, qos=qos_profile_sensor_data)
+        vs = g.start('quad_vslam', 'vslam_node', params={'motion_model': 'gyro'})
+        info_pub = g.publisher('/camera/camera_info', CameraInfo, qos=qos_profile_sensor_data)
+        imu_pub = g.publisher('/imu/data_raw', Imu, qos=qos_profile_sensor_data)
+        assert g.wait_for_subscriber(info_pub, timeout=20.0)
+        assert g.wait_for_subscriber(imu_pub, timeout=20.0)
+        info = CameraInfo(width=320, height=240, distortion_model='plumb_bob')
+        info.d = [0.0] * 5
+        info.k = [200.0, 0.0, 160.0, 0.0, 200.0, 120.0, 0.0, 0.0, 1.0]
+
+        def has_filter():
+            info_pub.publish(info)
+            return 'camera 320x240' in vs.output()
+        assert wait_until(has_filter, timeout=20.0, period=0.1), vs.tail()
+        t0 = g.node.get_clock().now().nanoseconds
+
+        def sample(k, gyro):
+            m = Imu()
+            t = t0 + k * 5_000_000
+            m.header.stamp.sec, m.header.stamp.nanosec = divmod(t, 1_000_000_000)
+            m.header.frame_id = 'base_link'
+            m.angular_velocity.x = 0.1
+            m.linear_acceleration.z = 9.81
+            if not gyro:
+                m.angular_velocity_covariance[0] = -1.0
+            return m
+        for k in range(20):
+            imu_pub.publish(sample(k, gyro=False))
+            time.sleep(0.01)
+        assert wait_until(lambda: 'carries no gyro' in vs.output(), timeout=10.0), vs.tail()
+        good = 20
+
+        def fast_pose_after_a_gyro_sample():
+            nonlocal good
+            imu_pub.publish(sample(good, gyro=True))
+            good += 1
+            return len(fast) > 0
+        assert wait_until(fast_pose_after_a_gyro_sample, timeout=10.0, period=0.05), vs.tail()
+        g.assert_running(vs)
+        st = fast.msgs[0].header.stamp
+        t_first = st.sec * 1_000_000_000 + st.nanosec
+        assert t_first >= t0 + 20 * 5_000_000     # none from the samples without a gyro
+        assert vs.output().count('carries no gyro') == 1, vs.output()
 
 
 @pytest.mark.skipif(not os.path.isdir(DESK), reason='monoslam_desk data missing')
