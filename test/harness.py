@@ -60,6 +60,21 @@ def _allocate_domain():
     raise RuntimeError('no free ROS_DOMAIN_ID for the test graph')
 
 
+def run_script(args, cwd, timeout):
+    """Run a project script or CLI (a replay, an import) in a test domain of its own
+    (QUAD_DOMAIN_ID, ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST); asserts exit code 0 and returns
+    the CompletedProcess (output captured)."""
+    dom, lock = _allocate_domain()
+    env = dict(os.environ, QUAD_DOMAIN_ID=str(dom), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    try:
+        res = subprocess.run([str(a) for a in args], cwd=cwd, env=env, capture_output=True,
+                             text=True, timeout=timeout, stdin=subprocess.DEVNULL)
+    finally:
+        lock.close()
+    assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
+    return res
+
+
 def resolve_executable(pkg, exe):
     from ament_index_python.packages import get_package_prefix
     path = os.path.join(get_package_prefix(pkg), 'lib', pkg, exe)

@@ -5,26 +5,16 @@ looser than the full-length goals (the runs are short and start with the filters
 but every one of them fails on a broken estimator or controller.
 """
 import json
-import os
 import pathlib
-import subprocess
 
-from harness import _allocate_domain
+import harness
 import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 
 def run_script(args, timeout):
-    dom, lock = _allocate_domain()
-    env = dict(os.environ, QUAD_DOMAIN_ID=str(dom), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    try:
-        res = subprocess.run(args, cwd=ROOT, env=env, capture_output=True, text=True,
-                             timeout=timeout, stdin=subprocess.DEVNULL)
-    finally:
-        lock.close()
-    assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
-    return res
+    return harness.run_script(args, ROOT, timeout)
 
 
 @pytest.fixture(scope='module')

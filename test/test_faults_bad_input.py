@@ -215,7 +215,7 @@ def test_gyro_model_refuses_samples_without_a_gyro(tmp_path):
     ('negative.yaml', 'image_width: 320\nimage_height: 240\ncamera_matrix: {rows: 3, '
      'cols: 3, data: [-1, 0, 160, 0, -1, 120, 0, 0, 1]}\n', 'focal lengths must be positive'),
     ('binary.yaml', '\x00\x01\x02garbage\xff', 'not valid YAML'),
-    ('missing.yaml', None, 'cannot read calibration file')])
+    ('missing.yaml', None, 'cannot read')])
 def test_corrupt_calibration_file(tmp_path, name, text, expect):
     """camera_node exits 1 with one line naming the problem; no traceback."""
     path = tmp_path / name

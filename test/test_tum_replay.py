@@ -7,11 +7,9 @@ on the images alone in its own world. With bag_import's synthetic gyro dcm_node 
 V-SLAM aligns to it.
 """
 import json
-import os
 import pathlib
-import subprocess
 
-from harness import _allocate_domain
+from harness import run_script
 import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -23,15 +21,7 @@ pytestmark = pytest.mark.skipif(not (DATA / 'rgb.txt').is_file(),
 
 
 def run(args, timeout):
-    dom, lock = _allocate_domain()
-    env = dict(os.environ, QUAD_DOMAIN_ID=str(dom), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    try:
-        res = subprocess.run([str(a) for a in args], cwd=ROOT, env=env, capture_output=True,
-                             text=True, timeout=timeout, stdin=subprocess.DEVNULL)
-    finally:
-        lock.close()
-    assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
-    return res
+    return run_script(args, ROOT, timeout)
 
 
 def replay(tmp_path, *import_args):

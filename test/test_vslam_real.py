@@ -5,11 +5,9 @@ replayed by scripts/replay.sh (bag_play in lockstep with V-SLAM, the camera→bo
 the params file bag_import writes) and evaluated; the figures come from report.json.
 """
 import json
-import os
 import pathlib
-import subprocess
 
-from harness import _allocate_domain
+from harness import run_script
 import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -20,15 +18,7 @@ pytestmark = pytest.mark.skipif(not (DATA / 'mav0' / 'cam0' / 'sensor.yaml').is_
 
 
 def run(args, timeout):
-    dom, lock = _allocate_domain()
-    env = dict(os.environ, QUAD_DOMAIN_ID=str(dom), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    try:
-        res = subprocess.run([str(a) for a in args], cwd=ROOT, env=env, capture_output=True,
-                             text=True, timeout=timeout, stdin=subprocess.DEVNULL)
-    finally:
-        lock.close()
-    assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
-    return res
+    return run_script(args, ROOT, timeout)
 
 
 def test_replay_of_the_real_flight_scores_vslam_and_dcm_against_mocap(tmp_path):

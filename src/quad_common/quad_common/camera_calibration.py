@@ -111,7 +111,7 @@ def parse(text):
         problem = getattr(e, 'problem', None) or type(e).__name__
         raise CalibrationError(f'not valid YAML{where}: {problem}') from None
     if not isinstance(doc, dict):
-        raise CalibrationError('not a camera_calibration YAML (not a mapping)')
+        raise CalibrationError('not a camera_calibration YAML: the document must be a mapping')
     if 'camera_matrix' not in doc:
         raise CalibrationError('not a camera_calibration YAML (no camera_matrix)')
     try:

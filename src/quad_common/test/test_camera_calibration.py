@@ -62,7 +62,7 @@ def test_from_intrinsics_pads_k3():
      .replace('cols: 5', 'cols: 2'), 'needs 5'),
     (lambda t: t.replace('517.3, 0, 318.6', '.nan, 0, 318.6', 1), 'non-finite'),
     (lambda t: t + '\n  bad: [indent\n', 'not valid YAML'),
-    (lambda t: '- a list\n', 'not a mapping'),
+    (lambda t: '- a list\n', 'must be a mapping'),
     (lambda t: 'image_width: 3\n', 'no camera_matrix'),
 ])
 def test_bad_calibrations_name_the_file(tmp_path, edit, needle):

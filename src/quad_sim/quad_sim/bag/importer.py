@@ -323,16 +323,7 @@ def main_tum(args, out):
     else:
         print('bag_import: no accelerometer.txt in the window: /imu/data_raw not written',
               file=sys.stderr)
-    params = (pathlib.Path(args.params_out) if args.params_out
-              else out.with_name(out.name + '_replay.yaml'))
-    try:
-        params.write_text(tum_import.params_text(conv, out.resolve()))
-    except OSError as exc:
-        print(f'bag_import: {params}: cannot write: {exc.strerror}', file=sys.stderr)
-        return 1
-    print(f'bag_import: wrote {params}; replay with: scripts/replay.sh {out} --params '
-          f'{params} --out DIR')
-    return 0
+    return write_replay_params(args, out, tum_import.params_text(conv, out.resolve()))
 
 
 def main(argv=None):
@@ -392,15 +383,22 @@ def main(argv=None):
               f'({xyz[0]:.4f}, {xyz[1]:.4f}, {xyz[2]:.4f}) m')
         print(f'bag_import: vslam_node camera_mount_rpy_deg = [{rpy[0]:.4f}, {rpy[1]:.4f}, '
               f'{rpy[2]:.4f}]')
-        params = (pathlib.Path(args.params_out) if args.params_out
-                  else out.with_name(out.name + '_replay.yaml'))
-        try:
-            params.write_text(params_text(rpy, ds.mav0.parent, out.resolve()))
-        except OSError as exc:
-            print(f'bag_import: {params}: cannot write: {exc.strerror}', file=sys.stderr)
-            return 1
-        print(f'bag_import: wrote {params}; replay with: scripts/replay.sh {out} --params '
-              f'{params} --out DIR')
+        return write_replay_params(args, out, params_text(rpy, ds.mav0.parent, out.resolve()))
+    return 0
+
+
+def write_replay_params(args, out, text):
+    """The replay parameter file (--params-out, default DIR_replay.yaml beside the bag);
+    the exit code: 0, or 1 when it cannot be written."""
+    params = (pathlib.Path(args.params_out) if args.params_out
+              else out.with_name(out.name + '_replay.yaml'))
+    try:
+        params.write_text(text)
+    except OSError as exc:
+        print(f'bag_import: {params}: cannot write: {exc.strerror}', file=sys.stderr)
+        return 1
+    print(f'bag_import: wrote {params}; replay with: scripts/replay.sh {out} --params '
+          f'{params} --out DIR')
     return 0
 
 
