@@ -119,9 +119,7 @@ class RobustMatching(slam.ThesisMatching):
         nu = (z - h).ravel()
         PHt = filt.P @ H.T
         S = H @ PHt
-        Rm = filt.measurement_noise(Hc)
-        for j in range(m):
-            S[2 * j:2 * j + 2, 2 * j:2 * j + 2] += Rm[j]
+        filt.add_measurement_noise(S, Hc)
         sel = ransac.select(nu, H, PHt, S, g.ransac_threshold_px, g.ransac_max_hypotheses,
                             self.rng)
         inl = sel.inliers

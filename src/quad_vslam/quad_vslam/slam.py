@@ -557,6 +557,11 @@ class Vslam:
             R += (st * st) * ud[:, :, None] * ud[:, None, :]
         return R
 
+    def add_measurement_noise(self, S, Hc):
+        """S (2K×2K, the K measurements stacked) += the blocks of measurement_noise(Hc)."""
+        for j, R in enumerate(self.measurement_noise(Hc)):
+            S[2 * j:2 * j + 2, 2 * j:2 * j + 2] += R
+
     def pose_rate(self):
         """d/dt of the pose slots [r, q] (7) under the motion model (constant velocity:
         ṙ = v, q̇ = ½ q ⊗ (0, ω))."""
@@ -634,9 +639,7 @@ class Vslam:
         P = self.P
         PHt = P @ H.T                                   # n × 2m
         S = H @ PHt
-        Rm = self.measurement_noise(Hc)
-        for j in range(m):
-            S[2 * j:2 * j + 2, 2 * j:2 * j + 2] += Rm[j]
+        self.add_measurement_noise(S, Hc)
         try:
             L = np.linalg.cholesky(S)
         except np.linalg.LinAlgError:
