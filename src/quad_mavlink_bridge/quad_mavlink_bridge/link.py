@@ -21,6 +21,8 @@ shows; every (re)open makes a new connection with an empty parser). When signing
 unsigned or wrongly signed frames are rejected by pymavlink and counted separately; frames
 from system ids other than the autopilot's are counted and dropped; unknown message ids are
 counted and dropped. On UDP every datagram starts a new run (one count per bad datagram).
+A marker byte inside garbage is not allowed to swallow the real frames behind it
+(`resync`).
 The ground link's undecodable input is counted on its own, the same way.
 
 Sender ids: our own messages go out as `source_system` (0 = the autopilot's, as a companion
@@ -192,19 +194,57 @@ def _is_datagram(conn):
     return isinstance(conn, mavutil.mavudp)
 
 
-def recv_msg(conn):
-    """conn.recv_msg(), except that on a UDP link a datagram never continues a frame begun in
-    the previous one: MAVLink frames do not span datagrams, so the unfinished bytes a garbage
-    datagram leaves in the parser (a stray 0xFD) are dropped as BAD_DATA of that datagram
-    instead of swallowing the valid frames of the next. Returns (message or None, True if a
-    new datagram was read)."""
+# pymavlink's reasons for a frame that failed its own checks (BAD_DATA): its first byte was a
+# marker inside garbage, not the start of a frame
+_FRAME_CHECKS = ('invalid MAVLink CRC', 'invalid incompat_flags',
+                 'invalid MAVLink message length', 'Unable to unpack MAVLink')
+_MARKERS = (mavlink.PROTOCOL_MARKER_V1, mavlink.PROTOCOL_MARKER_V2)
+
+
+def resync(parser, m, sysid=0):
+    """m, the parser's latest output; or, when m is a frame made up by a stray marker byte in
+    garbage, a BAD_DATA of that one byte, with the bytes after it given back to the parser to
+    be read again. pymavlink takes a frame's length from the byte after a marker (0xFD, 0xFE)
+    and consumes that many bytes (up to 280) whatever they hold, so the real frames behind a
+    stray marker were lost with it; a heartbeat among them made the link look lost. Made up:
+    a frame that fails its CRC or header checks, or one with an unknown message id (which
+    pymavlink cannot check) from a system other than `sysid` (0: unknown ids are not
+    questioned)."""
+    if m is None:
+        return None
+    buf = bytes(m.get_msgbuf() or b'')
+    if len(buf) < 2 or buf[0] not in _MARKERS:
+        return m
+    mtype = m.get_type()
+    if mtype == 'BAD_DATA':
+        if not any(r in str(getattr(m, 'reason', '')) for r in _FRAME_CHECKS):
+            return m
+    elif mtype.startswith('UNKNOWN'):
+        v2 = buf[0] == mavlink.PROTOCOL_MARKER_V2
+        at = 5 if v2 else 3                       # the sender's system id in the header
+        if not sysid or len(buf) <= at or buf[at] == sysid:
+            return m
+    else:
+        return m
+    parser.buf = bytearray(buf[1:]) + parser.buf[parser.buf_index:]
+    parser.buf_index = 0
+    parser.expected_length = mavlink.HEADER_LEN_V1 + 2
+    return mavlink.MAVLink_bad_data(bytearray(buf[:1]), 'a frame start in garbage')
+
+
+def recv_msg(conn, sysid=0):
+    """conn.recv_msg() through `resync`, except that on a UDP link a datagram never continues
+    a frame begun in the previous one: MAVLink frames do not span datagrams, so the unfinished
+    bytes a garbage datagram leaves in the parser (a stray 0xFD) are dropped as BAD_DATA of
+    that datagram instead of swallowing the valid frames of the next. Returns (message or
+    None, True if a new datagram was read)."""
     if not _is_datagram(conn):
-        return conn.recv_msg(), False
+        return resync(conn.mav, conn.recv_msg(), sysid), False
     parser = conn.mav
     conn.pre_message()
     pending = getattr(conn, '_quad_datagram_pending', False)  # read, not parsed yet
     conn._quad_datagram_pending = False
-    m = parser.parse_char(b'')  # frames left from the last datagram first
+    m = resync(parser, parser.parse_char(b''), sysid)  # frames left from the last datagram
     if m is not None:
         conn.post_message(m)
         return m, pending
@@ -223,7 +263,7 @@ def recv_msg(conn):
         parser.buf.extend(data)
         conn._quad_datagram_pending = True
         return mavlink.MAVLink_bad_data(rest, 'unfinished frame at the end of a datagram'), False
-    m = parser.parse_char(data)
+    m = resync(parser, parser.parse_char(data), sysid)
     if m is not None:
         conn.post_message(m)
     return m, True
@@ -462,7 +502,7 @@ class MavLink:
                 except BlockingIOError:
                     return
             for _ in range(500):  # bounded, so the service tasks still run under a flood
-                msg, new_datagram = recv_msg(conn)
+                msg, new_datagram = recv_msg(conn, self._sysid)
                 if new_datagram:
                     self._end_bad_run()  # on UDP, every datagram is a run of its own
                 if msg is None:

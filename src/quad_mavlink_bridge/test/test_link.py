@@ -1,12 +1,13 @@
 """MavLink message accounting without sockets: frames are built and parsed with pymavlink."""
 import math
 
+import numpy as np
 import pytest
 from quad_common import rotations as rot
 
 from quad_mavlink_bridge import fake_autopilot
 from quad_mavlink_bridge.fake_autopilot import FakeAutopilot
-from quad_mavlink_bridge.link import LinkConfig, load_signing_key, MavLink, mavlink
+from quad_mavlink_bridge.link import LinkConfig, load_signing_key, MavLink, mavlink, resync
 
 
 def _frames(sysid=1, compid=1, seqs=(0, 1, 2)):
@@ -84,6 +85,49 @@ def test_foreign_system_unknown_and_garbage_are_counted_not_delivered():
     assert st.unknown == 3
     assert st.undecodable >= 2  # one garbage run + the CRC-failed frame
     assert [(g[0], g[1]) for g in got] == [('ATTITUDE', 1)]
+
+
+def _read_stream(data, sysid=None):
+    """Parse a byte stream as pymavlink's stream links read it (the bytes the parser asks
+    for, then parse_char), through resync unless sysid is None; the messages."""
+    parser = mavlink.MAVLink(None)
+    parser.robust_parsing = True
+    out, i = [], 0
+    while True:
+        n = parser.bytes_needed()
+        chunk = data[i:i + n]
+        i += len(chunk)
+        m = parser.parse_char(chunk)
+        if sysid is not None:
+            m = resync(parser, m, sysid)
+        if m is not None:
+            out.append(m)
+        elif not chunk:
+            return out
+
+
+def test_a_marker_byte_in_garbage_does_not_swallow_the_frames_behind_it():
+    """Garbage with 0xFD every 37 bytes between real frames: pymavlink alone takes each stray
+    marker for a frame start, reads the length from the byte after it and consumes that many
+    bytes, real frames with them; through resync every real frame comes out, and the garbage
+    still counts as undecodable."""
+    rng = np.random.default_rng(1)
+    real, data = 0, b''
+    for k in range(40):
+        junk = bytearray(rng.integers(0, 256, 200, dtype=np.uint8).tobytes())
+        junk[::37] = b'\xfd' * len(junk[::37])
+        data += bytes(junk) + _heartbeat() + _frames(seqs=(k % 250,))
+        real += 2
+    plain = [m for m in _read_stream(data) if m.get_type() in ('HEARTBEAT', 'ATTITUDE')]
+    assert len(plain) < real                     # the loss this guards against
+    msgs = _read_stream(data, sysid=1)
+    good = [m for m in msgs if m.get_type() in ('HEARTBEAT', 'ATTITUDE')]
+    assert len(good) == real and all(m.get_srcSystem() == 1 for m in good)
+    assert sum(m.get_type() == 'BAD_DATA' for m in msgs) >= 40
+    # a well-formed frame of an unknown id from the autopilot is kept as such
+    fake = FakeAutopilot('udpin:127.0.0.1:0')
+    msgs = _read_stream(fake.unknown_frame() * 3 + _heartbeat(), sysid=1)
+    assert [m.get_type() for m in msgs] == ['UNKNOWN_60000'] * 3 + ['HEARTBEAT']
 
 
 def test_lock_on_first_autopilot_heartbeat():
