@@ -189,9 +189,9 @@ def test_bad_measurements_controller_falls_back(flight):
     assert np.abs(flight['gt_rpy'][flight['gt_t'] >= END - 1.0, :2]).max() < 3.0
 
 
-@pytest.mark.xfail(strict=False, reason='vslam_node does not yet detect a filter that follows '
-                   'wrong matches (few matches, gated NIS): no LOST, no restart')
 def test_bad_measurements_vslam_lost_and_clean_restart(flight):
+    """Images rolled down 8 px more each frame for 0.5 s (a consistent false pitch motion):
+    V-SLAM declares LOST by the end of it and restarts clean on the IMU attitude."""
     vst = flight['vst']
     t_lost = first_after(vst, SHIFT[0], lambda s: s.state == LOST)
     assert t_lost is not None and t_lost < SHIFT[1] + 0.5, 'V-SLAM never declared LOST'
