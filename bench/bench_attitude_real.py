@@ -75,7 +75,7 @@ def _dcm_inputs(log):
 
 
 def run_dcm(log, params):
-    """dcm_node's core as it runs: dcm.DcmFilter (the compiled step in robust mode)."""
+    """dcm_node's core as it runs: dcm.DcmFilter."""
     g, a, m, dts, n = _dcm_inputs(log)
     out = np.empty((n, 9))
     f = dcm.DcmFilter(imu_log.initial_state(log, params), params)
@@ -86,20 +86,6 @@ def run_dcm(log, params):
         out[k] = f.r
     el = time.perf_counter() - t0
     return out.reshape(n, 3, 3), el
-
-
-def run_dcm_pure(log, params):
-    """The pure-Python dcm.update (the step without numba): the same figures, slower."""
-    g, a, m, dts, n = _dcm_inputs(log)
-    out = [None] * n
-    update = dcm.update
-    s = imu_log.initial_state(log, params)
-    t0 = time.perf_counter()
-    for k in range(n):
-        s = update(s, g[k], a[k], m[k], dts[k], params)
-        out[k] = s.r
-    el = time.perf_counter() - t0
-    return np.array(out).reshape(n, 3, 3), el
 
 
 def _run_ahrs(f, q, log, dt):
@@ -162,7 +148,6 @@ def run_imufusion(log, params):
 
 FILTERS = [
     ('dcm robust (default)', run_dcm, dcm.DcmParams()),
-    ('dcm robust, pure Python', run_dcm_pure, dcm.DcmParams()),
     ('dcm thesis mode', run_dcm, dcm.DcmParams(mode='thesis')),
     ('ahrs.Mahony default', run_mahony, {}),
     ('ahrs.Mahony kP.5 kI.1', run_mahony, {'k_P': 0.5, 'k_I': 0.1}),
@@ -186,7 +171,7 @@ def causes(log):
     for k in range(len(log.t)):
         st = dcm.update(st, log.gyro[k], log.accel[k], None, dts[k],
                         dcm.DcmParams(use_mag=False))
-        if st.still_n == -1:
+        if not st.startup.open:
             break
     out['startup_bias_deg_s'] = [float(x) for x in np.degrees(dcm.gyro_bias(st))]
     out['startup_still_s'] = float(log.t[k] - log.t[0])

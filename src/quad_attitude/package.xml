@@ -14,8 +14,6 @@
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <!-- dcm_kernel: the compiled DCM step (without it the pure-Python step runs) -->
-  <exec_depend>python3-numba</exec_depend>
   <!-- pid_design: scipy.signal; its optional plot: matplotlib; imu_log.read_bag: rosbags -->
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>

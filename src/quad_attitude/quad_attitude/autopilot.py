@@ -27,9 +27,9 @@ from typing import NamedTuple, Optional, Tuple
 import numpy as np
 from quad_common import rotations as rot
 from quad_common.contract import PWM_MAX_US, PWM_MIN_US, RC_SHUTDOWN, switch_high
+from quad_common.events import Event
 
 from . import controller as ctl
-from .events import Event
 from .supervisor import Decision, Supervisor, VISION
 
 

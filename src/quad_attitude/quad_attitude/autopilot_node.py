@@ -31,6 +31,7 @@ import sys
 
 from geometry_msgs.msg import PoseStamped, QuaternionStamped
 from quad_common import rotations as rot
+from quad_common.events import log
 from quad_common.node import declare, reliable, run, sensor_data, stamp_to_s, WarnOnce
 from quad_interfaces.msg import ControllerStatus, RcChannels
 from rclpy.node import Node
@@ -39,7 +40,6 @@ from std_msgs.msg import Float32
 
 from . import autopilot as ap
 from . import conversions as cv
-from .events import log
 from .parameters import autopilot_config, AUTOPILOT_NODE
 from .supervisor import rc_problem, Stamped
 

@@ -28,19 +28,18 @@ within ``imu_sync_timeout`` wall seconds it is answered with the latest attitude
 and later samples are answered at once until /imu/data comes again. Before the first
 attitude, or once it is older than ``attitude_timeout``, there is no wait either. A bad raw
 sample is answered with the last command, a repeated one (the stamp stepped last) with the
-same command again.
+same command again. That pairing, and the gyro bias, are quad_attitude.imu_sync.ImuSync.
 
 /controller/status: from the control step on a change of source, staleness, failsafe or arming
 and on every 1/status_rate_hz boundary of the stamps (so its rows are the same on every
 lockstep run), and from a timer (stamped with the latest raw sample) only while no sample is
 stepped. Parameters: quad_attitude.parameters.CONTROLLER_NODE.
 """
-import collections
-import math
 import sys
 import time
 
 from geometry_msgs.msg import PoseStamped
+from quad_common.events import log
 from quad_common.node import declare, reliable, run, sensor_data, stamp_to_s, WarnOnce
 from quad_interfaces.msg import ControllerStatus, MotorCommand, RcChannels
 from rclpy.clock import Clock, ClockType
@@ -49,8 +48,7 @@ from sensor_msgs.msg import Imu
 
 from . import controller as ctl
 from . import conversions as cv
-from . import dcm
-from .events import log
+from .imu_sync import BAD, IGNORE, ImuSync, REPEAT, WAIT
 from .parameters import controller_config, CONTROLLER_NODE
 from .supervisor import rc_problem, Stamped, StampHistory, Supervisor
 
@@ -72,13 +70,10 @@ class ControllerNode(Node):
         self.warn_once = WarnOnce(self.get_logger())
 
         self.state = ctl.ControllerState()
-        self.att_imu = None          # Stamped: the latest /imu/data attitude
+        self.sync = ImuSync(self.sync_timeout, sup_config.attitude_timeout)
         self.rc = StampHistory()     # Stamped channels by stamp
         self.vision = StampHistory()     # Stamped vision attitudes by stamp
         self.vision_delay_ns = int(round(values['vision_delay'] * 1e9))
-        self.bias = (0.0, 0.0, 0.0)  # gyro bias from the DCM [rad/s]
-        self.raw_gyro = {}           # stamp (sec, nanosec) -> raw gyro, for the bias
-        self.imu_rate = None         # (stamp (sec, nanosec), rate) of the latest /imu/data
         self.last_pwm = ctl.disarmed_output(self.params.vehicle)
         self.last_armed = False
         self.reference = self.error = (0.0, 0.0, 0.0)
@@ -88,8 +83,6 @@ class ControllerNode(Node):
         self.idle_ticks = 0          # status timer calls since the last control step
         self.last_stamp = None       # latest raw sample received
         self.last_step_stamp = self.last_step_ns = None     # latest sample stepped
-        self.pending = collections.deque()  # (wall time, raw Imu) waiting for its attitude
-        self.sync_lost = False       # an attitude did not come in time: no wait until one does
 
         # reliable with 0.5 s of history: a slow recorder loses no command
         self.pub_cmd = self.create_publisher(MotorCommand, '/motors/command', reliable(100))
@@ -148,15 +141,11 @@ class ControllerNode(Node):
         except ValueError as exc:
             self.warn_once('imu:quat', f'/imu/data: {exc}; message dropped')
             return
-        t = stamp_to_s(msg.header.stamp)
-        self.att_imu = Stamped(t, att)
         key = (msg.header.stamp.sec, msg.header.stamp.nanosec)
-        self.imu_rate = (key, cv.vec3(msg.angular_velocity))
-        self.update_bias(key)
-        self.sync_lost = False
-        while self.pending and stamp_to_s(self.pending[0][1].header.stamp) <= t:
-            self.step(self.pending.popleft()[1])
-        if not self.pending and self.sync_timer is not None:
+        for sample in self.sync.on_estimate(key, stamp_to_s(msg.header.stamp), att,
+                                            cv.vec3(msg.angular_velocity)):
+            self.step(sample)
+        if not self.sync.waiting and self.sync_timer is not None:
             self.sync_timer.cancel()
 
     def on_pose(self, msg: PoseStamped):
@@ -170,74 +159,56 @@ class ControllerNode(Node):
     # -- control step ---------------------------------------------------------------------
     def on_raw(self, msg: Imu):
         t, ns = stamp_to_s(msg.header.stamp), stamp_ns(msg.header.stamp)
-        if ns == self.last_step_ns:
+        waiting = self.sync.waiting
+        action, out = self.sync.on_raw(ns, t, (msg.header.stamp.sec, msg.header.stamp.nanosec),
+                                       cv.vec3(msg.angular_velocity),
+                                       cv.vec3(msg.linear_acceleration), msg, time.monotonic())
+        if action == REPEAT:
             # the sample stepped last, again (a lockstep sim re-sends one it has not seen
             # answered yet): the same answer, not a second step
             self.pub_cmd.publish(cv.motor_command_msg(msg.header, self.last_pwm,
                                                       self.last_armed))
             return
-        if any(stamp_ns(p.header.stamp) == ns for _, p in self.pending):
+        if action == IGNORE:
             return      # already waiting for its attitude: answered once it comes
         self.last_stamp = msg.header.stamp
-        gyro = cv.vec3(msg.angular_velocity)
-        problem = dcm.sample_problem(gyro, None, None)
-        if problem:
+        if action == BAD:
             # The lockstep still needs an answer for this stamp: repeat the last command.
-            self.warn_once('raw:' + problem, f'/imu/data_raw: {problem}; last command repeated')
+            self.warn_once('raw:' + out, f'/imu/data_raw: {out}; last command repeated')
             self.pub_cmd.publish(cv.motor_command_msg(msg.header, self.last_pwm,
                                                       self.last_armed))
-            return
-        key = (msg.header.stamp.sec, msg.header.stamp.nanosec)
-        self.raw_gyro[key] = gyro
-        if len(self.raw_gyro) > 64:
-            self.raw_gyro.pop(next(iter(self.raw_gyro)))
-        self.update_bias(key)       # /imu/data of this stamp may have come first
-        # Wait for the DCM's answer, unless it will not come: no DCM output yet or for a while,
-        # sync lost, or an accelerometer reading the DCM drops.
-        imu = self.att_imu
-        if (self.sync_timer is not None and not self.sync_lost and imu is not None
-                and imu.t < t <= imu.t + self.sup.cfg.attitude_timeout
-                and not dcm.sample_problem(None, cv.vec3(msg.linear_acceleration))):
-            if not self.pending:
+        elif action == WAIT:
+            if not waiting:
                 self.sync_timer.reset()
-            self.pending.append((time.monotonic(), msg))
         else:
-            self.flush_pending()
-            self.step(msg)
+            self._step_all(out)
 
-    def update_bias(self, key):
-        """The DCM's gyro bias from the raw and the /imu/data sample of one stamp, whichever
-        came first (so a step's bias does not depend on the order they arrived in)."""
-        raw = self.raw_gyro.get(key)
-        if raw is not None and self.imu_rate is not None and self.imu_rate[0] == key \
-                and all(math.isfinite(x) for x in self.imu_rate[1]):
-            self.bias = tuple(r - c for r, c in zip(raw, self.imu_rate[1]))
-
-    def flush_pending(self):
-        while self.pending:
-            self.step(self.pending.popleft()[1])
+    def _step_all(self, samples):
+        for sample in samples:
+            self.step(sample)
         if self.sync_timer is not None:
             self.sync_timer.cancel()
 
     def on_sync_timeout(self):
         """No /imu/data within imu_sync_timeout: answer with the latest attitude, and stop
         waiting until /imu/data comes again (a stopped DCM costs one timeout, not one each)."""
-        if self.pending and self.pending[0][0] <= time.monotonic() - self.sync_timeout:
-            self.sync_lost = True
+        timed_out, samples = self.sync.on_timer(time.monotonic())
+        if timed_out:
             self.warn_once('sync', f'no /imu/data within {self.sync_timeout} s of the raw '
                            'sample it answers; stepping with the latest attitude until it '
                            'comes again')
-            self.flush_pending()
+            self._step_all(samples)
 
     def step(self, msg: Imu):
         """One control step for a (checked) raw sample; publishes its MotorCommand."""
         ns = stamp_ns(msg.header.stamp)
         self.last_step_stamp, self.last_step_ns = msg.header.stamp, ns
+        self.sync.stepped(ns)
         self.idle_ticks = 0
-        d = self.sup.step(stamp_to_s(msg.header.stamp), self.rc.before(ns), self.att_imu,
+        d = self.sup.step(stamp_to_s(msg.header.stamp), self.rc.before(ns), self.sync.att,
                           self.vision.before(ns - self.vision_delay_ns), self.state.armed)
         log(d.events, self.get_logger(), self.warn_once)
-        rates = tuple(g - b for g, b in zip(cv.vec3(msg.angular_velocity), self.bias))
+        rates = tuple(g - b for g, b in zip(cv.vec3(msg.angular_velocity), self.sync.bias))
         self.state, out, self.reference = ctl.supervised_step(
             self.state, d, rates, self.reference[2], self.params)
         self.error = out.error

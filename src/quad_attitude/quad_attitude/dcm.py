@@ -34,11 +34,11 @@ Algorithm, per sample (thesis eq. 3.32-3.49):
    ``X' = X - err/2 Y``, ``Y' = Y - err/2 X``, ``Z' = X' x Y'``.
 4. Renormalisation, Taylor form: ``v <- (3 - v.v)/2 v`` for each row.
 
-The core is written with plain floats: for 3x3 matrices that is several times faster per
-sample in CPython than small numpy arrays, and keeps ``update`` free of allocation beyond the
-returned state. ``update(state, gyro, accel, mag, dt, params) -> state`` never mutates its input.
-``update`` runs fast forms of the per-sample code (see its docstring); ``_update_robust`` and
-``_update_thesis`` are the readable reference implementations they are tested against.
+``DcmFilter`` is the estimator, written with plain floats: for 3x3 matrices that is several
+times faster per sample in CPython than small numpy arrays. Its state is an immutable
+``DcmState`` with the robust mode's parts named (``StartupAverage``, ``AccelTrust``,
+``Misalignment``, ``MagReference``); ``update(state, gyro, accel, mag, dt, params) -> state``
+is one step of it that never mutates its input.
 """
 from dataclasses import dataclass
 import math
@@ -74,44 +74,43 @@ class DcmParams:
     # O(d^2) to O(d^3) for a handful of extra multiplications.
     second_order: bool = True
     # -- estimator mode ----------------------------------------------------------------
+    # 'thesis': eq. 3.32-3.49 (fixed PI gains, per-sample magnitude weight).
     # 'robust' (default): the thesis DCM (same kinematics, renormalisation and PI drift
-    # correction) with three additions, each switched off in 'thesis' mode:
-    #   1. bias start-up: during the first `startup_time` s the gyro is averaged while the
-    #      vehicle is still (the mean is the bias, used as the initial omega_I) and the
-    #      attitude is pulled to the accelerometer with `kp_startup`;
-    #   2. adaptive accelerometer trust: w = 1 / (1 + v / accel_noise^2 + c / accel_error_ref^2)
-    #      with v the low-passed (|a|/g - 1)^2 (vibration, thrust changes) and c the
-    #      low-passed |e_rp|^2 (disagreement of the accelerometer with the gyro-propagated
-    #      attitude: manoeuvres, thrust-only accelerometer in flight); both over `trust_tau`.
-    #      kp_eff = kp_min + (kp_rp - kp_min) w: in flight the accelerometer is a slow
-    #      reference, at rest or on a stand a fast one;
-    #   3. rate gating of the bias integral: ki_eff = ki_rp w (w + (1 - w)(1 - |omega| /
-    #      ki_rate_band)+), so with a distrusted accelerometer the bias is learned when the
-    #      vehicle is not rotating;
-    #   4. accelerometer misalignment estimate delta (a small body-fixed rotation, |delta_i|
-    #      <= align_limit): the measured direction is corrected to u + delta x u and delta
-    #      adapts with -k_align w (omega x e_rp) / (1 + J / align_info_half), observable once
-    #      the vehicle rotates; J = integral of w |omega|^2 dt, the trusted excitation seen so
-    #      far: a constant is learned fast at first, then averaged ever more finely. Each
-    #      axis is applied in proportion to its significance, delta_i^2 / (delta_i^2 +
-    #      align_significance V_i), V_i the sum of the squared increments of delta_i (the
-    #      variance the estimate would have if they were noise alone): an aligned sensor's
-    #      estimate, a random walk, is not applied, a real misalignment (the increments add
-    #      up coherently, delta_i^2 >> V_i) is;
-    #   5. each measurement is compared with the attitude at its own time: e_rp and the
-    #      magnetometer error use R (I + S(omega dt)), the gyro-propagated attitude at the
-    #      sample's stamp (the thesis compares it with the attitude one sample earlier, an
-    #      error of omega dt that the P gain then follows);
-    #   6. magnetometer trust: the field's magnitude and its angle to the vertical are the
-    #      Earth's, constant where the vehicle flies; their means over the start-up phase are
-    #      the reference, and the yaw correction is weighted by 1 / (1 + d / mag_error_ref^2),
-    #      d = the squared deviations of |m| / |m_ref| - 1 and of the vertical component of
-    #      the unit field, each low-passed over MAG_TAU (the sensor noise averaged, a
-    #      disturbance kept): a disturbance (motor currents, iron nearby) is not followed, the
-    #      yaw holds on the gyro meanwhile. A field that stays different (trust below 1/2)
-    #      for MAG_RECOVER_S is the field: the reference is learned again (a start-up next to
-    #      iron, a new site).
-    # 'thesis': eq. 3.32-3.49 as before (fixed PI gains, per-sample magnitude weight).
+    # correction) with these parts, each a function of DcmFilter's robust correction:
+    #   * start-up bias (_startup_average, _startup_bias): during the first `startup_time` s
+    #     the gyro is averaged while the vehicle is still (the mean is the bias, used as the
+    #     initial omega_I) and the attitude is pulled to the accelerometer with `kp_startup`;
+    #   * adaptive accelerometer trust (_trust_statistics): w = 1 / (1 + v / accel_noise^2 +
+    #     c / accel_error_ref^2) with v the low-passed (|a|/g - 1)^2 (vibration, thrust
+    #     changes) and c the low-passed fluctuation of e_rp (disagreement of the
+    #     accelerometer with the gyro-propagated attitude: manoeuvres, thrust-only
+    #     accelerometer in flight); both over `trust_tau`. kp_eff = kp_min + (kp_rp - kp_min)
+    #     w: in flight the accelerometer is a slow reference, at rest or on a stand a fast one;
+    #   * rate gating of the bias integral (_rate_gate): ki_eff = ki_rp w (w + (1 - w)(1 -
+    #     |omega| / ki_rate_band)+), so with a distrusted accelerometer the bias is learned
+    #     when the vehicle is not rotating;
+    #   * accelerometer misalignment (_adapt_misalignment, _accel_error): a small body-fixed
+    #     rotation delta (|delta_i| <= align_limit); the measured direction is corrected to
+    #     u + delta x u and delta adapts with -k_align w (omega x e_rp) / (1 + J /
+    #     align_info_half), observable once the vehicle rotates; J = integral of w |omega|^2
+    #     dt, the trusted excitation seen so far: a constant is learned fast at first, then
+    #     averaged ever more finely. Each axis is applied in proportion to its significance,
+    #     delta_i^2 / (delta_i^2 + align_significance V_i), V_i the sum of the squared
+    #     increments of delta_i (the variance the estimate would have if they were noise
+    #     alone): an aligned sensor's estimate, a random walk, is not applied, a real
+    #     misalignment (the increments add up coherently, delta_i^2 >> V_i) is;
+    #   * measurements at their own time (_rows_at): e_rp and the magnetometer error use
+    #     R (I + S(omega dt)), the gyro-propagated attitude at the sample's stamp (the thesis
+    #     compares it with the attitude one sample earlier, an error of omega dt that the P
+    #     gain then follows);
+    #   * magnetometer trust (_mag_reference): the field's magnitude and its angle to the
+    #     vertical are the Earth's, constant where the vehicle flies; their means over the
+    #     start-up phase are the reference, and the yaw correction is weighted by
+    #     1 / (1 + d / mag_error_ref^2), d = the squared deviations of |m| / |m_ref| - 1 and of
+    #     the vertical component of the unit field, each low-passed over MAG_TAU: a
+    #     disturbance (motor currents, iron nearby) is not followed, the yaw holds on the
+    #     gyro meanwhile. A field that stays different (trust below 1/2) for MAG_RECOVER_S is
+    #     the field: the reference is learned again (a start-up next to iron, a new site).
     mode: str = 'robust'
     startup_time: float = 3.0      # start-up phase length [s] (0 = none)
     kp_startup: float = 2.0        # roll/pitch P gain in the start-up phase [rad/s per rad]
@@ -130,43 +129,6 @@ class DcmParams:
     mag_error_ref: float = 0.01    # field deviation from the reference (low-passed) that
     #                                halves the magnetometer trust [-]
 
-    def __post_init__(self):
-        # constants of update's fast paths, derived once (attributes, not dataclass fields)
-        object.__setattr__(self, '_fast', _fast_constants(self))
-        object.__setattr__(self, '_thesis', _thesis_constants(self))
-
-
-def _fast_constants(p):
-    """The constants ``update`` unpacks per sample in robust mode, or None (thesis mode, or
-    parameters the fast path cannot take, e.g. a zero divisor: the reference runs then)."""
-    if p.mode == 'thesis':
-        return None
-    try:
-        an, ae, dec = p.accel_noise, p.accel_error_ref, p.declination
-        return (1.0 / p.gravity, 1.0 / p.accel_weight_band, float(p.trust_tau),
-                1.0 / p.trust_tau, float(p.startup_time), 1.0 / (an * an), 1.0 / (ae * ae),
-                float(p.kp_min), p.kp_rp - p.kp_min, float(p.ki_rp), float(p.ki_yaw),
-                1.0 / p.ki_rate_band, -p.k_align, float(p.align_limit), -p.align_limit,
-                bool(p.use_mag), float(p.kp_yaw), math.cos(dec), math.sin(dec),
-                float(p.integral_limit), -p.integral_limit, bool(p.second_order),
-                1.0 / p.align_info_half if p.align_info_half > 0.0 else 0.0,
-                float(p.align_significance), 1.0 / (p.mag_error_ref * p.mag_error_ref))
-    except (ArithmeticError, TypeError, ValueError):
-        return None
-
-
-def _thesis_constants(p):
-    """The constants of ``_thesis_fast`` (thesis mode), or None (then ``_update_thesis``)."""
-    if p.mode != 'thesis':
-        return None
-    try:
-        return (p.accel_lpf_tau, p.gravity, p.accel_weight_band, p.kp_rp, p.ki_rp,
-                bool(p.use_mag), p.kp_yaw, p.ki_yaw, math.sin(p.declination),
-                math.cos(p.declination), p.integral_limit, -p.integral_limit,
-                bool(p.second_order))
-    except (ArithmeticError, TypeError, ValueError):
-        return None
-
 
 MODES = ('robust', 'thesis')
 STILL_TAU = 0.1         # gyro low-pass time constant of the stillness test [s]
@@ -174,8 +136,52 @@ STILL_MIN = 40          # samples needed for a start-up bias estimate [-]
 STILL_BLOCK = 0.25      # block length of the start-up average [s]
 MAG_REF_MIN = 40        # magnetometer samples of the field reference (and the start-up) [-]
 MAG_TAU = 0.1           # low-pass time constant of the field deviations [s]
-INV_MAG_TAU = 1.0 / MAG_TAU
 MAG_RECOVER_S = 30.0    # trust below 1/2 this long: the field reference is learned again [s]
+
+_ZERO3 = (0.0, 0.0, 0.0)
+_EMPTY_SUM = (0.0, 0.0, 0.0, 0)
+
+
+class StartupAverage(NamedTuple):
+    """The gyro average of the start-up phase (robust mode): its mean is the bias.
+
+    Sums (x, y, z, n) in blocks of STILL_BLOCK: the mean is that of the committed blocks and
+    the previous one; the current block is left out when the motion is detected (the low-pass
+    lag, a slow start of motion)."""
+
+    gyro_lp: tuple = None           # low-passed gyro of the stillness test [rad/s]
+    committed: tuple = _EMPTY_SUM   # sums of the committed blocks [rad/s, count]
+    previous: tuple = _EMPTY_SUM    # sums of the previous block
+    current: tuple = _EMPTY_SUM     # sums of the current block
+    current_start: float = 0.0      # start of the current block (DcmState.t) [s]
+    open: bool = True               # False once the average became the bias estimate
+
+
+class AccelTrust(NamedTuple):
+    """Statistics of the adaptive accelerometer trust (robust mode)."""
+
+    vib: float = 0.0                # low-passed (|a|/g - 1)^2 [-]
+    err: float = 0.0                # low-passed |e_rp - err_mean|^2 [rad^2]
+    err_mean: tuple = _ZERO3        # low-passed e_rp [rad]
+
+
+class Misalignment(NamedTuple):
+    """The accelerometer misalignment estimate (robust mode)."""
+
+    delta: tuple = _ZERO3           # small body-fixed rotation [rad]
+    excitation: float = 0.0         # J = integral of w |omega|^2 dt [rad^2/s]
+    var: tuple = _ZERO3             # sums of the squared increments of delta [rad^2]
+
+
+class MagReference(NamedTuple):
+    """The start-up magnetic field and the deviations from it (robust mode)."""
+
+    n: int = 0                      # samples in the reference
+    sum_norm: float = 0.0           # sum of |m| [field unit]
+    sum_up: float = 0.0             # sum of the vertical component of m / |m| [-]
+    dev: tuple = (0.0, 0.0)         # low-passed |m| / |m_ref| - 1, vertical deviation [-]
+    t: float = 0.0                  # time of the last sample (DcmState.t) [s]
+    low_time: float = 0.0           # time the trust has been below 1/2 [s]
 
 
 class DcmState(NamedTuple):
@@ -183,33 +189,32 @@ class DcmState(NamedTuple):
 
     r: tuple             # rotation body -> world, row-major 9 floats [-]
     omega_i: tuple       # integral term of the drift PI = -gyro bias estimate [rad/s]
-    accel_f: tuple       # low-pass-filtered accelerometer, body [m/s^2]
+    accel_f: tuple       # accelerometer (low-pass filtered in thesis mode), body [m/s^2]
     omega: tuple         # last drift-corrected angular rate, body [rad/s]
     accel_weight: float  # last accelerometer weight [-] (robust mode: the trust w)
+    t: float = 0.0       # time since the start [s]
     # robust mode only (defaults: start of the start-up phase)
-    t: float = 0.0               # time since the start [s]
-    vib: float = 0.0             # low-passed (|a|/g - 1)^2 [-]
-    err: float = 0.0             # low-passed |e_rp|^2 [rad^2]
-    gyro_lp: tuple = None        # low-passed gyro of the stillness test [rad/s]
-    still_sum: tuple = (0.0,) * 13  # gyro sums while still (see _update_robust) [rad/s]
-    still_n: int = 0             # 0 while averaging the start-up bias, -1 once closed
-    align: tuple = (0.0, 0.0, 0.0)  # accelerometer misalignment estimate (small rotation) [rad]
-    err_mean: tuple = (0.0, 0.0, 0.0)  # low-passed e_rp [rad]
-    align_j: float = 0.0         # excitation J of the misalignment gain (DcmParams) [rad^2/s]
-    align_var: tuple = (0.0, 0.0, 0.0)  # sum of the squared increments of align [rad^2]
-    mag_ref: tuple = (0.0, 0.0, 0.0)    # start-up field: samples, sum |m|, sum of up . m / |m|
-    mag_dev: tuple = (0.0, 0.0)  # low-passed |m| / |m_ref| - 1, up . m / |m| deviation [-]
-    mag_t: float = 0.0           # time of the last magnetometer sample (t) [s]
-    mag_low: float = 0.0         # time the magnetometer trust has been below 1/2 [s]
+    startup: StartupAverage = StartupAverage()
+    trust: AccelTrust = AccelTrust()
+    align: Misalignment = Misalignment()
+    mag: MagReference = MagReference()
 
 
 def _norm3(x, y, z):
     return math.sqrt(x * x + y * y + z * z)
 
 
+def _cross(a, b):
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def _clamp(v, lim):
+    return lim if v > lim else (-lim if v < -lim else v)
+
+
 def _significant(d, v, sig):
     """An estimate d with noise variance bound v, applied in proportion to its significance:
-    d * d^2 / (d^2 + sig v) (robust addition 4)."""
+    d * d^2 / (d^2 + sig v) (the misalignment estimate)."""
     d2 = d * d
     den = d2 + sig * v
     return d * d2 / den if den > 0.0 else 0.0
@@ -264,413 +269,296 @@ def state_from_matrix(r: np.ndarray, omega_i=(0.0, 0.0, 0.0),
     """State with a given rotation matrix (3x3, body -> world)."""
     r = np.asarray(r, dtype=float).reshape(9)
     return DcmState(tuple(float(v) for v in r), tuple(float(v) for v in omega_i),
-                    tuple(float(v) for v in accel_f), (0.0, 0.0, 0.0), 1.0)
+                    tuple(float(v) for v in accel_f), _ZERO3, 1.0)
 
 
-_new = tuple.__new__   # DcmState without NamedTuple's Python-level __new__
-_THESIS_TAIL = tuple(DcmState._field_defaults[f] for f in DcmState._fields[5:])
-_sqrt = math.sqrt
+class DcmFilter:
+    """The DCM estimator of a stream of samples.
 
+    ``f = DcmFilter(state, params)``, then ``f.update(gyro, accel, mag, dt)`` per sample:
+    gyro [rad/s], accel [m/s^2] (specific force), mag [any unit] in body axes, ``mag = None``
+    to skip the yaw correction, ``dt > 0`` [s], inputs finite (``sample_problem``).
+    ``f.state`` is the DcmState after the last sample (immutable: each update replaces it),
+    ``f.r`` its rotation.
 
-def update(state: DcmState, gyro: Sequence[float], accel: Sequence[float],
-           mag: Optional[Sequence[float]], dt: float,
-           params: DcmParams = DcmParams()) -> DcmState:
-    """One DCM step. gyro [rad/s], accel [m/s^2] (specific force), mag [any unit] in body.
-
-    ``mag = None`` skips the yaw correction for this sample. ``dt`` [s] must be > 0; inputs
-    must be finite (see ``sample_problem``). ``params.mode`` selects the robust (default) or
-    the thesis (eq. 3.32-3.49) drift correction; both share the kinematics.
-
-    Implementation: the robust mode runs below, a fast form of ``_update_robust`` (the
-    readable reference, same equations): the constants derived once per DcmParams, the
-    state unpacked in one statement and built without NamedTuple's Python-level ``__new__``,
-    reciprocals instead of divisions, no stores in clamps that do not bite, the start-up
-    bookkeeping out of line, the second-order kinematics as ``R M`` with
-    ``M = I + S + S^2/2`` built once. It differs from the reference by rounding only
-    (test_dcm_fast.py: <= 1e-12 on the real EuRoC flight, simulated logs, up to 44 rad/s).
-    The thesis mode runs ``_thesis_fast``, ``_update_thesis`` with the same floating-point
-    operations in the same order (bit-identical, also checked there).
+    Each update is the drift correction of the mode (``_thesis_correction`` or
+    ``_robust_correction``: the PI rates omega_P, omega_I) followed by the kinematics
+    (``_propagate``, eq. 3.32) with ``omega = gyro + omega_I + omega_P``.
     """
-    try:
-        k = params._fast
-    except AttributeError:      # not a DcmParams: the readable implementations
-        if params.mode == 'thesis':
-            return _update_thesis(state, gyro, accel, mag, dt, params)
-        return _update_robust(state, gyro, accel, mag, dt, params)
-    if k is None:
-        k = params._thesis
-        if k is not None:
-            return _thesis_fast(state, gyro, accel, mag, dt, k)
-        if params.mode == 'thesis':
-            return _update_thesis(state, gyro, accel, mag, dt, params)
-        return _update_robust(state, gyro, accel, mag, dt, params)
-    (inv_g, inv_band, tau, inv_tau, t_start, c_vib, c_err, kp_min, dkp, ki_rp, ki_yaw,
-     inv_rate, nk_align, la, nla, use_mag, kp_yaw, cdec, sdec, lim, nlim, second, inv_half,
-     sig, c_mag) = k
-    ((r00, r01, r02, r10, r11, r12, r20, r21, r22), (oix, oiy, oiz), _, _, _, t, vib, err, glp,
-     still_sum, still_n, (dlx, dly, dlz), (mx_, my_, mz_), aj, (vax, vay, vaz), mref, mdev,
-     mt, mlow) = state
-    gx, gy, gz = gyro
-    ax, ay, az = accel
-    t += dt
-    an = _sqrt(ax * ax + ay * ay + az * az)
-    dev = an * inv_g - 1.0
-    # thesis magnitude weight clip(1 - |dev| / band, 0, 1) (1 - |dev| / band <= 1 always)
-    if dev < 0.0:
-        wm = 1.0 + dev * inv_band
-    else:
-        wm = 1.0 - dev * inv_band
-    if wm < 0.0:
-        wm = 0.0
-    # r_z at this sample's time: the row of R (I + S(q)), q = (gyro - bias) dt: r + r x q
-    qx, qy, qz = (gx + oix) * dt, (gy + oiy) * dt, (gz + oiz) * dt
-    c20, c21, c22 = r20 + r21 * qz - r22 * qy, r21 + r22 * qx - r20 * qz, r22 + r20 * qy - r21 * qx
-    # e_rp = (u + d x u) x r_z, u = a / |a|, d the significant part of delta
-    if an > 1e-6:
-        ia = 1.0 / an
-        if sig != 0.0:
-            bx, by, bz = _significant(dlx, vax, sig), _significant(dly, vay, sig), \
-                _significant(dlz, vaz, sig)
+
+    def __init__(self, state: DcmState, params: DcmParams = DcmParams()):
+        self.params = params
+        self.state = state
+        self._correction = (self._thesis_correction if params.mode == 'thesis'
+                            else self._robust_correction)
+
+    @property
+    def r(self) -> tuple:
+        return self.state.r
+
+    def update(self, gyro, accel, mag, dt) -> None:
+        s = self.state
+        (oix, oiy, oiz), accel_f, w, parts, (px, py, pz) = self._correction(
+            s, gyro, accel, mag, dt)
+        gx, gy, gz = gyro
+        wx, wy, wz = gx + oix, gy + oiy, gz + oiz     # drift-corrected gyro (bias removed)
+        d = ((wx + px) * dt, (wy + py) * dt, (wz + pz) * dt)
+        self.state = DcmState(_propagate(s.r, d, self.params.second_order), (oix, oiy, oiz),
+                              accel_f, (wx, wy, wz), w, s.t + dt, *parts)
+
+    # -- thesis mode (eq. 3.33-3.49) -----------------------------------------------------
+    def _thesis_correction(self, s, gyro, accel, mag, dt):
+        """Fixed PI gains on the accelerometer and magnetometer errors, both against the
+        attitude of the previous sample. Returns (omega_I, accel_f, the accelerometer weight,
+        the robust parts unchanged, omega_P)."""
+        p = self.params
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = s.r
+        ax, ay, az = accel
+        # Accelerometer low-pass filter (first order, exact discretisation).
+        fx, fy, fz = s.accel_f
+        tau = p.accel_lpf_tau
+        if tau > 0.0:
+            alpha = 1.0 - math.exp(-dt / tau)
+            fx += alpha * (ax - fx)
+            fy += alpha * (ay - fy)
+            fz += alpha * (az - fz)
         else:
-            bx, by, bz = dlx, dly, dlz
-        vx = (ax + by * az - bz * ay) * ia
-        vy = (ay + bz * ax - bx * az) * ia
-        vz = (az + bx * ay - by * ax) * ia
-        ex = vy * c22 - vz * c21
-        ey = vz * c20 - vx * c22
-        ez = vx * c21 - vy * c20
-    else:
+            fx, fy, fz = ax, ay, az
+        # Accelerometer weight from the raw magnitude: backs off under acceleration.
+        an = _norm3(ax, ay, az)
+        w = 1.0 - abs(1.0 - an / p.gravity) / p.accel_weight_band
+        w = 0.0 if w < 0.0 else (1.0 if w > 1.0 else w)
+        # Roll/pitch error e_rp = a_hat x r_z (= r_z x g_ref, g_ref = -a_hat), body frame.
         ex = ey = ez = 0.0
-    # trust statistics
-    al = dt * inv_tau if dt < tau else 1.0
-    vib += al * (dev * dev - vib)
-    mx_ += al * (ex - mx_)
-    my_ += al * (ey - my_)
-    mz_ += al * (ez - mz_)
-    ux, uy, uz = ex - mx_, ey - my_, ez - mz_
-    err += al * (ux * ux + uy * uy + uz * uz - err)
-    if t > t_start:
-        w = wm / (1.0 + vib * c_vib + err * c_err)
-        kp_e = kp_min * wm + dkp * w
-        wx, wy, wz = gx + oix, gy + oiy, gz + oiz
-        wr = 1.0 - _sqrt(wx * wx + wy * wy + wz * wz) * inv_rate
-        if wr < 0.0:
-            wr = 0.0
-        wr = w + (1.0 - w) * wr
-        kiy = ki_yaw * wr
-        if nk_align != 0.0:
-            aj += w * (wx * wx + wy * wy + wz * wz) * dt
-            ka = nk_align * w * dt / (1.0 + aj * inv_half)
-            cx, cy = ka * (wy * ez - wz * ey), ka * (wz * ex - wx * ez)
-            cz = ka * (wx * ey - wy * ex)
-            dlx += cx
-            dly += cy
-            dlz += cz
-            vax += cx * cx
-            vay += cy * cy
-            vaz += cz * cz
-            if dlx > la:
-                dlx = la
-            elif dlx < nla:
-                dlx = nla
-            if dly > la:
-                dly = la
-            elif dly < nla:
-                dly = nla
-            if dlz > la:
-                dlz = la
-            elif dlz < nla:
-                dlz = nla
-        if still_n == 0:     # start-up over with the average still open: it is the bias
-            oix, oiy, oiz = _startup_bias(still_sum, oix, oiy, oiz, lim)
-            still_n = -1
-        ki_e = ki_rp * w * wr * dt
-        oix += ki_e * ex
-        oiy += ki_e * ey
-        oiz += ki_e * ez
-    else:
-        # start-up (see _update_robust): fast P gain, no integral, the still gyro averaged
-        kp_e, w, kiy = params.kp_startup * wm, wm, 0.0
-        if still_n == 0:
-            st = _startup_average(glp, still_sum, gx, gy, gz, dev, dt, t, params.still_rate)
-            glp, still_sum = st[0], st[1]
-            if st[2]:     # motion: the average is closed, it is the bias
-                oix, oiy, oiz = _startup_bias(still_sum, oix, oiy, oiz, lim)
-                still_n = -1
-    px, py, pz = kp_e * ex, kp_e * ey, kp_e * ez
-    if use_mag and mag is not None:
-        mx, my, mz = mag
-        # the field in world x, y by the rows of R (I + S(q)), as r_z above
-        hx = (r00 + r01 * qz - r02 * qy) * mx + (r01 + r02 * qx - r00 * qz) * my + \
-            (r02 + r00 * qy - r01 * qx) * mz
-        hy = (r10 + r11 * qz - r12 * qy) * mx + (r11 + r12 * qx - r10 * qz) * my + \
-            (r12 + r10 * qy - r11 * qx) * mz
-        hn = _sqrt(hx * hx + hy * hy)
-        if hn > 0.0:
-            e_w = (hx * cdec - hy * sdec) / hn
-            # the field's agreement with the start-up reference (see _update_robust)
-            mn = _sqrt(mx * mx + my * my + mz * mz)
-            up = (c20 * mx + c21 * my + c22 * mz) / mn
-            n_ref = mref[0]
-            if n_ref >= MAG_REF_MIN and t > t_start:
-                am = (t - mt) * INV_MAG_TAU
-                if am > 1.0:
-                    am = 1.0
-                dn = mdev[0] + am * (mn * n_ref / mref[1] - 1.0 - mdev[0])
-                du = mdev[1] + am * (up - mref[2] / n_ref - mdev[1])
-                mdev = (dn, du)
-                wd = 1.0 + (dn * dn + du * du) * c_mag
-                e_w /= wd
-                mlow = mlow + (t - mt) if wd > 2.0 else 0.0
-                if mlow > MAG_RECOVER_S:
-                    mref, mdev, mlow = (0.0, 0.0, 0.0), (0.0, 0.0), 0.0
-            else:
-                mref = (n_ref + 1, mref[1] + mn, mref[2] + up)
-            mt = t
-            kpy, kiy = kp_yaw * e_w, kiy * e_w * dt
-            px += kpy * c20
-            py += kpy * c21
-            pz += kpy * c22
-            oix += kiy * c20
-            oiy += kiy * c21
-            oiz += kiy * c22
-    if oix > lim:
-        oix = lim
-    elif oix < nlim:
-        oix = nlim
-    if oiy > lim:
-        oiy = lim
-    elif oiy < nlim:
-        oiy = nlim
-    if oiz > lim:
-        oiz = lim
-    elif oiz < nlim:
-        oiz = nlim
-    wx, wy, wz = gx + oix, gy + oiy, gz + oiz
-    dx, dy, dz = (wx + px) * dt, (wy + py) * dt, (wz + pz) * dt
-    if not second:      # first-order kinematics (eq. 3.32): the reference _propagate
-        return _new(DcmState, (_propagate(r00, r01, r02, r10, r11, r12, r20, r21, r22, dx, dy,
-                                          dz, False), (oix, oiy, oiz), (ax, ay, az),
-                               (wx, wy, wz), w, t, vib, err, glp, still_sum, still_n,
-                               (dlx, dly, dlz), (mx_, my_, mz_), aj, (vax, vay, vaz),
-                               mref, mdev, mt, mlow))
-    # Kinematics: R <- R M, M = I + S(d) + S(d)^2/2 (S^2 = d d^T - |d|^2 I); rows X, Y only.
-    hx, hy = 0.5 * dx, 0.5 * dy
-    pxx, pyy, pzz = hx * dx, hy * dy, 0.5 * dz * dz
-    pxy, pxz, pyz = hx * dy, hx * dz, hy * dz
-    m00, m11, m22 = 1.0 - pyy - pzz, 1.0 - pxx - pzz, 1.0 - pxx - pyy
-    m01, m10, m02, m20, m12, m21 = pxy - dz, pxy + dz, pxz + dy, pxz - dy, pyz - dx, pyz + dx
-    a00 = r00 * m00 + r01 * m10 + r02 * m20
-    a01 = r00 * m01 + r01 * m11 + r02 * m21
-    a02 = r00 * m02 + r01 * m12 + r02 * m22
-    a10 = r10 * m00 + r11 * m10 + r12 * m20
-    a11 = r10 * m01 + r11 * m11 + r12 * m21
-    a12 = r10 * m02 + r11 * m12 + r12 * m22
-    # Orthogonalisation (X.Y error split), Z = X x Y, Taylor renormalisation (as _propagate).
-    e = 0.5 * (a00 * a10 + a01 * a11 + a02 * a12)
-    x0, x1, x2 = a00 - e * a10, a01 - e * a11, a02 - e * a12
-    y0, y1, y2 = a10 - e * a00, a11 - e * a01, a12 - e * a02
-    z0, z1, z2 = x1 * y2 - x2 * y1, x2 * y0 - x0 * y2, x0 * y1 - x1 * y0
-    e = 1.5 - 0.5 * (x0 * x0 + x1 * x1 + x2 * x2)
-    x0, x1, x2 = e * x0, e * x1, e * x2
-    e = 1.5 - 0.5 * (y0 * y0 + y1 * y1 + y2 * y2)
-    y0, y1, y2 = e * y0, e * y1, e * y2
-    e = 1.5 - 0.5 * (z0 * z0 + z1 * z1 + z2 * z2)
-    return _new(DcmState, ((x0, x1, x2, y0, y1, y2, e * z0, e * z1, e * z2), (oix, oiy, oiz),
-                           (ax, ay, az), (wx, wy, wz), w, t, vib, err, glp, still_sum, still_n,
-                           (dlx, dly, dlz), (mx_, my_, mz_), aj, (vax, vay, vaz), mref,
-                           mdev, mt, mlow))
+        fn = _norm3(fx, fy, fz)
+        if w > 0.0 and fn > 1e-6:
+            ux, uy, uz = fx / fn, fy / fn, fz / fn
+            ex = (uy * r22 - uz * r21) * w
+            ey = (uz * r20 - ux * r22) * w
+            ez = (ux * r21 - uy * r20) * w
+        kp, ki = p.kp_rp, p.ki_rp
+        px, py, pz = kp * ex, kp * ey, kp * ez
+        ix, iy, iz = ki * ex, ki * ey, ki * ez
+        # Yaw error from the tilt-compensated magnetometer.
+        if mag is not None and p.use_mag:
+            mx, my, mz = mag
+            hx = r00 * mx + r01 * my + r02 * mz   # field in world (ENU), horizontal part
+            hy = r10 * mx + r11 * my + r12 * mz
+            hn = math.sqrt(hx * hx + hy * hy)
+            if hn > 0.0:
+                cx, cy = math.sin(p.declination), math.cos(p.declination)  # magnetic north
+                e_w = (hx * cy - hy * cx) / hn     # z of h_meas x h_ref = sin(error)
+                # world z error into body: e_w * r_z
+                kpy, kiy = p.kp_yaw * e_w, p.ki_yaw * e_w
+                px += kpy * r20
+                py += kpy * r21
+                pz += kpy * r22
+                ix += kiy * r20
+                iy += kiy * r21
+                iz += kiy * r22
+        lim = p.integral_limit
+        oix, oiy, oiz = s.omega_i
+        oi = (min(max(oix + ix * dt, -lim), lim), min(max(oiy + iy * dt, -lim), lim),
+              min(max(oiz + iz * dt, -lim), lim))
+        return oi, (fx, fy, fz), w, (s.startup, s.trust, s.align, s.mag), (px, py, pz)
+
+    # -- robust mode (DcmParams: the thesis's PI with its named parts) ---------------------
+    def _robust_correction(self, s, gyro, accel, mag, dt):
+        """The robust drift correction (see DcmParams). Returns (omega_I, accel_f, the trust w,
+        the robust parts (StartupAverage, AccelTrust, Misalignment, MagReference), omega_P)."""
+        p = self.params
+        t = s.t + dt
+        oi = s.omega_i
+        an = math.sqrt(accel[0] * accel[0] + accel[1] * accel[1] + accel[2] * accel[2])
+        dev = an / p.gravity - 1.0
+        # magnitude weight of the thesis (free fall, gross accelerations)
+        wm = 1.0 - abs(dev) / p.accel_weight_band
+        wm = 0.0 if wm < 0.0 else (1.0 if wm > 1.0 else wm)
+        # measurements at their own time: the rows of R (I + S(q)), q = (gyro - bias) dt
+        q = ((gyro[0] + oi[0]) * dt, (gyro[1] + oi[1]) * dt, (gyro[2] + oi[2]) * dt)
+        east, north, up = _rows_at(s.r, q)
+        e = _accel_error(accel, an, s.align, up, p.align_significance)
+        trust = _trust_statistics(s.trust, dev, e, dt, p.trust_tau)
+        startup, align = s.startup, s.align
+        closed = False
+        ki_yaw = 0.0
+        if t <= p.startup_time:
+            # start-up: fast P correction, no integral, the still gyro averaged
+            kp, ki, w = p.kp_startup * wm, 0.0, wm
+            if startup.open:
+                startup, closed = _startup_average(startup, gyro, dev, dt, t, p.still_rate)
+        else:
+            w = wm / (1.0 + trust.vib / (p.accel_noise * p.accel_noise)
+                      + trust.err / (p.accel_error_ref * p.accel_error_ref))
+            kp = p.kp_min * wm + (p.kp_rp - p.kp_min) * w
+            rate = (gyro[0] + oi[0], gyro[1] + oi[1], gyro[2] + oi[2])
+            gate = _rate_gate(rate, w, p.ki_rate_band)
+            ki = p.ki_rp * w * gate
+            ki_yaw = p.ki_yaw * gate
+            if p.k_align != 0.0:
+                align = _adapt_misalignment(align, w, rate, e, dt, p)
+        if startup.open and (closed or t > p.startup_time):
+            oi = _startup_bias(startup, oi, p.integral_limit)
+            startup = startup._replace(open=False)
+        ex, ey, ez = e
+        px, py, pz = kp * ex, kp * ey, kp * ez
+        ix, iy, iz = ki * ex, ki * ey, ki * ez
+        magref = s.mag
+        if mag is not None and p.use_mag:
+            hx = east[0] * mag[0] + east[1] * mag[1] + east[2] * mag[2]
+            hy = north[0] * mag[0] + north[1] * mag[1] + north[2] * mag[2]
+            hn = math.sqrt(hx * hx + hy * hy)
+            if hn > 0.0:
+                dec = p.declination
+                e_w = (hx * math.cos(dec) - hy * math.sin(dec)) / hn
+                magref, wmag = _mag_reference(magref, mag, up, t, t > p.startup_time,
+                                              p.mag_error_ref)
+                kpy, kiy = p.kp_yaw * wmag * e_w, ki_yaw * wmag * e_w
+                px += kpy * up[0]
+                py += kpy * up[1]
+                pz += kpy * up[2]
+                ix += kiy * up[0]
+                iy += kiy * up[1]
+                iz += kiy * up[2]
+        lim = p.integral_limit
+        oi = (_clamp(oi[0] + ix * dt, lim), _clamp(oi[1] + iy * dt, lim),
+              _clamp(oi[2] + iz * dt, lim))
+        return oi, tuple(accel), w, (startup, trust, align, magref), (px, py, pz)
 
 
-def _thesis_fast(state, gyro, accel, mag, dt, k):
-    """``_update_thesis`` with ``_propagate`` inlined and the parameters unpacked once: the
-    same floating-point operations in the same order, so bit-identical (test_dcm_fast.py)."""
-    (tau, gravity, band, kp, ki, use_mag, kp_yaw, ki_yaw, cx, cy, lim, nlim, second) = k
-    (r00, r01, r02, r10, r11, r12, r20, r21, r22), (oix, oiy, oiz), (fx, fy, fz) = state[:3]
+def _rows_at(r, q):
+    """The rows of R (I + S(q)) (r -> r + r x q): the attitude a small rotation q later."""
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = r
+    qx, qy, qz = q
+    return ((r00 + r01 * qz - r02 * qy, r01 + r02 * qx - r00 * qz, r02 + r00 * qy - r01 * qx),
+            (r10 + r11 * qz - r12 * qy, r11 + r12 * qx - r10 * qz, r12 + r10 * qy - r11 * qx),
+            (r20 + r21 * qz - r22 * qy, r21 + r22 * qx - r20 * qz, r22 + r20 * qy - r21 * qx))
+
+
+def _accel_error(accel, an, align, up, significance):
+    """Roll/pitch error e_rp = (u + b x u) x r_z, u = a / |a|, b the significant part of the
+    misalignment estimate (zero without a direction)."""
+    if an <= 1e-6:
+        return _ZERO3
+    ux, uy, uz = accel[0] / an, accel[1] / an, accel[2] / an
+    bx, by, bz = align.delta
+    if significance != 0.0:
+        vx, vy, vz = align.var
+        bx = _significant(bx, vx, significance)
+        by = _significant(by, vy, significance)
+        bz = _significant(bz, vz, significance)
+    u = (ux + by * uz - bz * uy, uy + bz * ux - bx * uz, uz + bx * uy - by * ux)
+    return _cross(u, up)
+
+
+def _trust_statistics(trust, dev, e, dt, tau):
+    """Adaptive accelerometer trust: vibration (|a|/g - 1)^2 and the fluctuating part of
+    e_rp about its low-passed mean (a steady error is the estimate's own, a bias or a bad
+    start, and must be corrected, not distrusted), both low-passed over tau."""
+    al = dt / tau if dt < tau else 1.0
+    vib = trust.vib + al * (dev * dev - trust.vib)
+    mx, my, mz = trust.err_mean
+    mx += al * (e[0] - mx)
+    my += al * (e[1] - my)
+    mz += al * (e[2] - mz)
+    dx, dy, dz = e[0] - mx, e[1] - my, e[2] - mz
+    err = trust.err + al * (dx * dx + dy * dy + dz * dz - trust.err)
+    return AccelTrust(vib, err, (mx, my, mz))
+
+
+def _rate_gate(rate, w, band):
+    """The bias integral's gate: with a distrusted accelerometer the bias is learned when the
+    vehicle is not rotating; a trusted one (a stand) keeps the thesis's integral."""
+    g = 1.0 - math.sqrt(rate[0] * rate[0] + rate[1] * rate[1] + rate[2] * rate[2]) / band
+    g = 0.0 if g < 0.0 else g
+    return w + (1.0 - w) * g
+
+
+def _adapt_misalignment(align, w, rate, e, dt, p):
+    """A body-fixed misalignment delta of the accelerometer, under rotation, needs a
+    correction kp e ~ omega x delta that a constant bias cannot give (it looks like a bias
+    that changes with the rate): delta follows the gradient of |e|^2,
+    d delta/dt = -k_align w (omega x e) / (1 + J / align_info_half), learned as fast as the
+    trust allows at first; as the trusted excitation J grows the gain falls (as a
+    least-squares estimate of a constant averages ever more samples)."""
+    wx, wy, wz = rate
+    aj = align.excitation + w * (wx * wx + wy * wy + wz * wz) * dt
+    ka = -p.k_align * w * dt
+    if p.align_info_half > 0.0:
+        ka /= 1.0 + aj * (1.0 / p.align_info_half)
+    cx, cy, cz = _cross(rate, e)
+    cx, cy, cz = ka * cx, ka * cy, ka * cz
+    dx, dy, dz = align.delta
+    vx, vy, vz = align.var
+    la = p.align_limit
+    return Misalignment((_clamp(dx + cx, la), _clamp(dy + cy, la), _clamp(dz + cz, la)), aj,
+                        (vx + cx * cx, vy + cy * cy, vz + cz * cz))
+
+
+def _startup_average(avg, gyro, dev, dt, t, still_rate):
+    """One sample of the start-up gyro average: (StartupAverage, closed by motion)."""
     gx, gy, gz = gyro
-    ax, ay, az = accel
-    if tau > 0.0:
-        alpha = 1.0 - math.exp(-dt / tau)
-        fx += alpha * (ax - fx)
-        fy += alpha * (ay - fy)
-        fz += alpha * (az - fz)
-    else:
-        fx, fy, fz = ax, ay, az
-    w = 1.0 - _sqrt(ax * ax + ay * ay + az * az) / gravity
-    w = 1.0 - (-w if w < 0.0 else w) / band
-    if w < 0.0:
-        w = 0.0
-    elif w > 1.0:
-        w = 1.0
-    fn = _sqrt(fx * fx + fy * fy + fz * fz)
-    if w > 0.0 and fn > 1e-6:
-        ux, uy, uz = fx / fn, fy / fn, fz / fn
-        ex = (uy * r22 - uz * r21) * w
-        ey = (uz * r20 - ux * r22) * w
-        ez = (ux * r21 - uy * r20) * w
-    else:
-        ex = ey = ez = 0.0
-    px, py, pz = kp * ex, kp * ey, kp * ez
-    ix, iy, iz = ki * ex, ki * ey, ki * ez
-    if mag is not None and use_mag:
-        mx, my, mz = mag
-        hx = r00 * mx + r01 * my + r02 * mz
-        hy = r10 * mx + r11 * my + r12 * mz
-        hn = _sqrt(hx * hx + hy * hy)
-        if hn > 0.0:
-            e_w = (hx * cy - hy * cx) / hn
-            kpy, kiy = kp_yaw * e_w, ki_yaw * e_w
-            px += kpy * r20
-            py += kpy * r21
-            pz += kpy * r22
-            ix += kiy * r20
-            iy += kiy * r21
-            iz += kiy * r22
-    oix = min(max(oix + ix * dt, nlim), lim)
-    oiy = min(max(oiy + iy * dt, nlim), lim)
-    oiz = min(max(oiz + iz * dt, nlim), lim)
-    wx, wy, wz = gx + oix, gy + oiy, gz + oiz
-    dx, dy, dz = (wx + px) * dt, (wy + py) * dt, (wz + pz) * dt
-    # _propagate, inlined
-    a00 = r00 + r01 * dz - r02 * dy
-    a01 = r01 - r00 * dz + r02 * dx
-    a02 = r02 + r00 * dy - r01 * dx
-    a10 = r10 + r11 * dz - r12 * dy
-    a11 = r11 - r10 * dz + r12 * dx
-    a12 = r12 + r10 * dy - r11 * dx
-    if second:
-        h = 0.5 * (dx * dx + dy * dy + dz * dz)
-        u0 = 0.5 * (r00 * dx + r01 * dy + r02 * dz)
-        u1 = 0.5 * (r10 * dx + r11 * dy + r12 * dz)
-        a00 += u0 * dx - h * r00
-        a01 += u0 * dy - h * r01
-        a02 += u0 * dz - h * r02
-        a10 += u1 * dx - h * r10
-        a11 += u1 * dy - h * r11
-        a12 += u1 * dz - h * r12
-    e = 0.5 * (a00 * a10 + a01 * a11 + a02 * a12)
-    x0, x1, x2 = a00 - e * a10, a01 - e * a11, a02 - e * a12
-    y0, y1, y2 = a10 - e * a00, a11 - e * a01, a12 - e * a02
-    z0, z1, z2 = x1 * y2 - x2 * y1, x2 * y0 - x0 * y2, x0 * y1 - x1 * y0
-    e = 0.5 * (3.0 - (x0 * x0 + x1 * x1 + x2 * x2))
-    x0, x1, x2 = e * x0, e * x1, e * x2
-    e = 0.5 * (3.0 - (y0 * y0 + y1 * y1 + y2 * y2))
-    y0, y1, y2 = e * y0, e * y1, e * y2
-    e = 0.5 * (3.0 - (z0 * z0 + z1 * z1 + z2 * z2))
-    return _new(DcmState, ((x0, x1, x2, y0, y1, y2, e * z0, e * z1, e * z2), (oix, oiy, oiz),
-                           (fx, fy, fz), (wx, wy, wz), w) + _THESIS_TAIL)
-
-
-def _startup_average(glp, still_sum, gx, gy, gz, dev, dt, t, still_rate):
-    """The start-up gyro average of _update_robust, one sample: (gyro_lp, still_sum, closed)."""
+    glp = avg.gyro_lp
     if glp is None:
         glp = (gx, gy, gz)
     else:
         ag = dt / STILL_TAU if dt < STILL_TAU else 1.0
         glp = (glp[0] + ag * (gx - glp[0]), glp[1] + ag * (gy - glp[1]),
                glp[2] + ag * (gz - glp[2]))
-    close = False
-    if abs(dev) < 0.1:
-        c, q, b, bt = still_sum[0:4], still_sum[4:8], still_sum[8:12], still_sum[12]
-        n = c[3] + q[3] + b[3]
-        if n >= 10:
-            mx = (c[0] + q[0] + b[0]) / n
-            my = (c[1] + q[1] + b[1]) / n
-            mz = (c[2] + q[2] + b[2]) / n
-            close = _norm3(glp[0] - mx, glp[1] - my, glp[2] - mz) > still_rate
-        if not close:
-            b = (b[0] + gx, b[1] + gy, b[2] + gz, b[3] + 1)
-            if t - bt >= STILL_BLOCK:
-                c = (c[0] + q[0], c[1] + q[1], c[2] + q[2], c[3] + q[3])
-                q, b, bt = b, (0.0, 0.0, 0.0, 0), t
-            still_sum = c + q + b + (bt,)
-    return glp, still_sum, close
+    if abs(dev) >= 0.1:     # free fall / spin-up samples: skipped, they do not stop it
+        return avg._replace(gyro_lp=glp), False
+    c, q, b, bt = avg.committed, avg.previous, avg.current, avg.current_start
+    n = c[3] + q[3] + b[3]
+    if n >= 10:
+        mean = ((c[0] + q[0] + b[0]) / n, (c[1] + q[1] + b[1]) / n, (c[2] + q[2] + b[2]) / n)
+        if _norm3(glp[0] - mean[0], glp[1] - mean[1], glp[2] - mean[2]) > still_rate:
+            return avg._replace(gyro_lp=glp), True
+    b = (b[0] + gx, b[1] + gy, b[2] + gz, b[3] + 1)
+    if t - bt >= STILL_BLOCK:
+        c = (c[0] + q[0], c[1] + q[1], c[2] + q[2], c[3] + q[3])
+        q, b, bt = b, _EMPTY_SUM, t
+    return StartupAverage(glp, c, q, b, bt, True), False
 
 
-def _startup_bias(still_sum, oix, oiy, oiz, lim):
-    """omega_I from a closed start-up average (unchanged if it holds < STILL_MIN samples)."""
-    n = still_sum[3]
-    if n >= STILL_MIN:
-        oix = min(max(-still_sum[0] / n, -lim), lim)
-        oiy = min(max(-still_sum[1] / n, -lim), lim)
-        oiz = min(max(-still_sum[2] / n, -lim), lim)
-    return oix, oiy, oiz
+def _startup_bias(avg, omega_i, lim):
+    """omega_I = -(mean of the committed blocks), unchanged below STILL_MIN samples."""
+    c = avg.committed
+    n = c[3]
+    if n < STILL_MIN:
+        return omega_i
+    return tuple(min(max(-c[i] / n, -lim), lim) for i in range(3))
 
 
-# -- reference implementations (readable; update's robust path must equal _update_robust) -
+def _mag_reference(ref, mag, up, t, learned_phase, error_ref):
+    """The field against its start-up reference: (MagReference, yaw correction weight).
 
-def _update_thesis(state: DcmState, gyro: Sequence[float], accel: Sequence[float],
-                   mag: Optional[Sequence[float]], dt: float,
-                   params: DcmParams = DcmParams()) -> DcmState:
-    """Thesis drift correction (eq. 3.32-3.49): fixed PI gains on the accel error."""
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = state.r
-    gx, gy, gz = gyro
-    ax, ay, az = accel
-    # Accelerometer low-pass filter (first order, exact discretisation).
-    fx, fy, fz = state.accel_f
-    tau = params.accel_lpf_tau
-    if tau > 0.0:
-        alpha = 1.0 - math.exp(-dt / tau)
-        fx += alpha * (ax - fx)
-        fy += alpha * (ay - fy)
-        fz += alpha * (az - fz)
-    else:
-        fx, fy, fz = ax, ay, az
-
-    # Accelerometer weight from the raw magnitude: backs off under acceleration.
-    an = _norm3(ax, ay, az)
-    w = 1.0 - abs(1.0 - an / params.gravity) / params.accel_weight_band
-    w = 0.0 if w < 0.0 else (1.0 if w > 1.0 else w)
-
-    # Roll/pitch error e_rp = a_hat x r_z (= r_z x g_ref, g_ref = -a_hat), body frame.
-    ex = ey = ez = 0.0
-    fn = _norm3(fx, fy, fz)
-    if w > 0.0 and fn > 1e-6:
-        ux, uy, uz = fx / fn, fy / fn, fz / fn
-        ex = (uy * r22 - uz * r21) * w
-        ey = (uz * r20 - ux * r22) * w
-        ez = (ux * r21 - uy * r20) * w
-    kp, ki = params.kp_rp, params.ki_rp
-    px, py, pz = kp * ex, kp * ey, kp * ez
-    ix, iy, iz = ki * ex, ki * ey, ki * ez
-
-    # Yaw error from the tilt-compensated magnetometer.
-    if mag is not None and params.use_mag:
-        mx, my, mz = mag
-        hx = r00 * mx + r01 * my + r02 * mz   # field in world (ENU), horizontal part
-        hy = r10 * mx + r11 * my + r12 * mz
-        hn = math.sqrt(hx * hx + hy * hy)
-        if hn > 0.0:
-            dec = params.declination
-            cx, cy = math.sin(dec), math.cos(dec)    # magnetic north, ENU
-            e_w = (hx * cy - hy * cx) / hn           # z of h_meas x h_ref = sin(error)
-            # world z error into body: e_w * r_z
-            kpy, kiy = params.kp_yaw * e_w, params.ki_yaw * e_w
-            px += kpy * r20
-            py += kpy * r21
-            pz += kpy * r22
-            ix += kiy * r20
-            iy += kiy * r21
-            iz += kiy * r22
-
-    lim = params.integral_limit
-    oix, oiy, oiz = state.omega_i
-    oix = min(max(oix + ix * dt, -lim), lim)
-    oiy = min(max(oiy + iy * dt, -lim), lim)
-    oiz = min(max(oiz + iz * dt, -lim), lim)
-
-    wx, wy, wz = gx + oix, gy + oiy, gz + oiz   # drift-corrected gyro (bias removed)
-    dx, dy, dz = (wx + px) * dt, (wy + py) * dt, (wz + pz) * dt
-
-    x0, x1, x2, y0, y1, y2, z0, z1, z2 = _propagate(
-        r00, r01, r02, r10, r11, r12, r20, r21, r22, dx, dy, dz, params.second_order)
-    return DcmState((x0, x1, x2, y0, y1, y2, z0, z1, z2), (oix, oiy, oiz),
-                    (fx, fy, fz), (wx, wy, wz), w)
+    The magnitude and the angle to the vertical of the Earth's field are constant where the
+    vehicle flies; their means over the start-up phase are the reference, and the deviations
+    (each low-passed over MAG_TAU: the noise averaged, a disturbance kept) weight the yaw
+    correction by 1 / (1 + d / error_ref^2). A field that stays different (weight below 1/2)
+    for MAG_RECOVER_S is the field: the reference is learned again."""
+    mx, my, mz = mag
+    mn = math.sqrt(mx * mx + my * my + mz * mz)
+    vert = (up[0] * mx + up[1] * my + up[2] * mz) / mn
+    if ref.n >= MAG_REF_MIN and learned_phase:
+        am = (t - ref.t) / MAG_TAU
+        am = am if am < 1.0 else 1.0
+        dn = ref.dev[0] + am * (mn * ref.n / ref.sum_norm - 1.0 - ref.dev[0])
+        du = ref.dev[1] + am * (vert - ref.sum_up / ref.n - ref.dev[1])
+        wmag = 1.0 / (1.0 + (dn * dn + du * du) / (error_ref * error_ref))
+        low = ref.low_time + (t - ref.t) if wmag < 0.5 else 0.0
+        if low > MAG_RECOVER_S:
+            return MagReference(t=t), wmag
+        return MagReference(ref.n, ref.sum_norm, ref.sum_up, (dn, du), t, low), wmag
+    return MagReference(ref.n + 1, ref.sum_norm + mn, ref.sum_up + vert, ref.dev, t,
+                        ref.low_time), 1.0
 
 
-def _propagate(r00, r01, r02, r10, r11, r12, r20, r21, r22, dx, dy, dz, second_order):
+def _propagate(r, d, second_order):
     """Kinematic update of R by the rotation d = omega dt, then orthogonalisation and
     renormalisation (eq. 3.32 and the normalisation step of thesis 3.2); rows as 9 floats."""
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = r
+    dx, dy, dz = d
     # Kinematics (eq. 3.32): R <- R [[1,-dz,dy],[dz,1,-dx],[-dy,dx,1]]
     a00 = r00 + r01 * dz - r02 * dy
     a01 = r01 - r00 * dz + r02 * dx
@@ -689,7 +577,6 @@ def _propagate(r00, r01, r02, r10, r11, r12, r20, r21, r22, dx, dy, dz, second_o
         a10 += u1 * dx - h * r10
         a11 += u1 * dy - h * r11
         a12 += u1 * dz - h * r12
-
     # Orthogonalisation: split the X.Y error between the rows; Z = X x Y.
     err = 0.5 * (a00 * a10 + a01 * a11 + a02 * a12)
     x0, x1, x2 = a00 - err * a10, a01 - err * a11, a02 - err * a12
@@ -701,187 +588,16 @@ def _propagate(r00, r01, r02, r10, r11, r12, r20, r21, r22, dx, dy, dz, second_o
     k = 0.5 * (3.0 - (y0 * y0 + y1 * y1 + y2 * y2))
     y0, y1, y2 = k * y0, k * y1, k * y2
     k = 0.5 * (3.0 - (z0 * z0 + z1 * z1 + z2 * z2))
-    z0, z1, z2 = k * z0, k * z1, k * z2
-
-    return x0, x1, x2, y0, y1, y2, z0, z1, z2
+    return (x0, x1, x2, y0, y1, y2, k * z0, k * z1, k * z2)
 
 
-def _update_robust(state, gyro, accel, mag, dt, params):
-    """Robust drift correction (see DcmParams): start-up bias, adaptive trust, rate gating."""
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = state.r
-    gx, gy, gz = gyro
-    ax, ay, az = accel
-    p = params
-    t = state.t + dt
-    oix, oiy, oiz = state.omega_i
-    an = math.sqrt(ax * ax + ay * ay + az * az)
-    dev = an / p.gravity - 1.0
-    # magnitude weight of the thesis (free fall, gross accelerations)
-    wm = 1.0 - abs(dev) / p.accel_weight_band
-    wm = 0.0 if wm < 0.0 else (1.0 if wm > 1.0 else wm)
-    # Addition 5: each measurement is compared with the attitude at its own time, the
-    # gyro-propagated R (I + S(q)), q = (gyro - bias) dt (rows r -> r + r x q); the thesis
-    # compares it with R, the attitude one sample earlier.
-    qx, qy, qz = (gx + oix) * dt, (gy + oiy) * dt, (gz + oiz) * dt
-    c00, c01, c02 = r00 + r01 * qz - r02 * qy, r01 + r02 * qx - r00 * qz, r02 + r00 * qy - r01 * qx
-    c10, c11, c12 = r10 + r11 * qz - r12 * qy, r11 + r12 * qx - r10 * qz, r12 + r10 * qy - r11 * qx
-    c20, c21, c22 = r20 + r21 * qz - r22 * qy, r21 + r22 * qx - r20 * qz, r22 + r20 * qy - r21 * qx
-    # Roll/pitch error e_rp = a_hat x r_z (as in the thesis mode), body frame.
-    ex = ey = ez = 0.0
-    dlx, dly, dlz = state.align
-    vax, vay, vaz = state.align_var
-    aj = state.align_j
-    if an > 1e-6:
-        ux, uy, uz = ax / an, ay / an, az / an
-        # misalignment-corrected direction u + d x u, d the significant part of delta
-        # (addition 4: sum of squared increments V, a noise-driven walk's variance)
-        if p.align_significance != 0.0:
-            bx = _significant(dlx, vax, p.align_significance)
-            by = _significant(dly, vay, p.align_significance)
-            bz = _significant(dlz, vaz, p.align_significance)
-        else:
-            bx, by, bz = dlx, dly, dlz
-        ux, uy, uz = ux + by * uz - bz * uy, uy + bz * ux - bx * uz, uz + bx * uy - by * ux
-        ex = uy * c22 - uz * c21
-        ey = uz * c20 - ux * c22
-        ez = ux * c21 - uy * c20
-    al = dt / p.trust_tau if dt < p.trust_tau else 1.0
-    vib = state.vib + al * (dev * dev - state.vib)
-    # disagreement = the fluctuating part of e_rp (about its low-passed mean): a steady
-    # error is the estimate's own (a bias, a bad start) and must be corrected, not distrusted
-    mx_, my_, mz_ = state.err_mean
-    mx_ += al * (ex - mx_)
-    my_ += al * (ey - my_)
-    mz_ += al * (ez - mz_)
-    dx_, dy_, dz_ = ex - mx_, ey - my_, ez - mz_
-    err = state.err + al * (dx_ * dx_ + dy_ * dy_ + dz_ * dz_ - state.err)
-    still_n, still_sum, glp = state.still_n, state.still_sum, state.gyro_lp
-    kiy = 0.0
-    close = False
-    if t <= p.startup_time:
-        # Start-up: fast P correction, the gyro averaged while still (bias = mean).
-        kp_e, ki_e, w = p.kp_startup * wm, 0.0, wm
-        if still_n == 0:
-            if glp is None:
-                glp = (gx, gy, gz)
-            else:
-                ag = dt / STILL_TAU if dt < STILL_TAU else 1.0
-                glp = (glp[0] + ag * (gx - glp[0]), glp[1] + ag * (gy - glp[1]),
-                       glp[2] + ag * (gz - glp[2]))
-            if abs(dev) < 0.1:      # skip free fall / spin-up samples, do not stop on them
-                # still_sum = committed (x, y, z, n), previous block (x, y, z, n), current
-                # block (x, y, z, n), current block start [s]. The bias is the mean of the
-                # committed blocks: the block before the motion was detected (the low-pass
-                # lag, a slow start of motion) is left out.
-                c, q, b, bt = still_sum[0:4], still_sum[4:8], still_sum[8:12], still_sum[12]
-                n = c[3] + q[3] + b[3]
-                if n >= 10:
-                    mx = (c[0] + q[0] + b[0]) / n
-                    my = (c[1] + q[1] + b[1]) / n
-                    mz = (c[2] + q[2] + b[2]) / n
-                    close = _norm3(glp[0] - mx, glp[1] - my, glp[2] - mz) > p.still_rate
-                if not close:
-                    b = (b[0] + gx, b[1] + gy, b[2] + gz, b[3] + 1)
-                    if t - bt >= STILL_BLOCK:
-                        c = (c[0] + q[0], c[1] + q[1], c[2] + q[2], c[3] + q[3])
-                        q, b, bt = b, (0.0, 0.0, 0.0, 0), t
-                    still_sum = c + q + b + (bt,)
-    else:
-        an2, ae2 = p.accel_noise, p.accel_error_ref
-        w = wm / (1.0 + vib / (an2 * an2) + err / (ae2 * ae2))
-        kp_e = p.kp_min * wm + (p.kp_rp - p.kp_min) * w
-        wx, wy, wz = gx + oix, gy + oiy, gz + oiz
-        rate = math.sqrt(wx * wx + wy * wy + wz * wz)
-        wr = 1.0 - rate / p.ki_rate_band
-        wr = 0.0 if wr < 0.0 else wr
-        # rate gating in proportion to the distrust: a trusted accelerometer (a stand) keeps
-        # the integral of the thesis while rotating
-        wr = w + (1.0 - w) * wr
-        ki_e = p.ki_rp * w * wr
-        kiy = p.ki_yaw * wr
-        if p.k_align != 0.0:
-            # A body-fixed misalignment delta of the accelerometer, under rotation, needs a
-            # correction kp e ~ omega x delta that a constant bias cannot give (it looks
-            # like a bias that changes with the rate): delta follows the gradient of |e|^2,
-            # d delta/dt = -k_align w (omega x e) / (1 + J / align_info_half), learned as fast
-            # as the trust allows at first; as the trusted excitation J = int w |omega|^2 dt
-            # grows, the gain falls (as a least-squares estimate of a constant averages ever
-            # more samples), so that the accelerometer noise does not keep it wandering.
-            aj += w * (wx * wx + wy * wy + wz * wz) * dt
-            ka = -p.k_align * w * dt
-            if p.align_info_half > 0.0:
-                ka /= 1.0 + aj * (1.0 / p.align_info_half)
-            la = p.align_limit
-            cx, cy = ka * (wy * ez - wz * ey), ka * (wz * ex - wx * ez)
-            cz = ka * (wx * ey - wy * ex)
-            dlx, dly, dlz = dlx + cx, dly + cy, dlz + cz
-            vax, vay, vaz = vax + cx * cx, vay + cy * cy, vaz + cz * cz
-            dlx = la if dlx > la else (-la if dlx < -la else dlx)
-            dly = la if dly > la else (-la if dly < -la else dly)
-            dlz = la if dlz > la else (-la if dlz < -la else dlz)
-    if still_n == 0 and (close or t > p.startup_time):
-        # the average is closed (motion or end of start-up): it becomes the bias estimate
-        n = still_sum[3]
-        if n >= STILL_MIN:
-            lim = p.integral_limit
-            oix = min(max(-still_sum[0] / n, -lim), lim)
-            oiy = min(max(-still_sum[1] / n, -lim), lim)
-            oiz = min(max(-still_sum[2] / n, -lim), lim)
-        still_n = -1
-    px, py, pz = kp_e * ex, kp_e * ey, kp_e * ez
-    ix, iy, iz = ki_e * ex, ki_e * ey, ki_e * ez
-
-    # Yaw error from the tilt-compensated magnetometer (as in the thesis mode), at the
-    # sample's time (addition 5), weighted by the field's agreement with the start-up one
-    # (addition 6).
-    mref, mdev, mt, mlow = state.mag_ref, state.mag_dev, state.mag_t, state.mag_low
-    if mag is not None and p.use_mag:
-        mx, my, mz = mag
-        hx = c00 * mx + c01 * my + c02 * mz
-        hy = c10 * mx + c11 * my + c12 * mz
-        hn = math.sqrt(hx * hx + hy * hy)
-        if hn > 0.0:
-            dec = p.declination
-            e_w = (hx * math.cos(dec) - hy * math.sin(dec)) / hn
-            mn = math.sqrt(mx * mx + my * my + mz * mz)
-            up = (c20 * mx + c21 * my + c22 * mz) / mn
-            wmag = 1.0
-            n_ref = mref[0]
-            if n_ref >= MAG_REF_MIN and t > p.startup_time:
-                am = (t - mt) / MAG_TAU
-                am = am if am < 1.0 else 1.0
-                dn = mdev[0] + am * (mn * n_ref / mref[1] - 1.0 - mdev[0])
-                du = mdev[1] + am * (up - mref[2] / n_ref - mdev[1])
-                mdev = (dn, du)
-                wmag = 1.0 / (1.0 + (dn * dn + du * du) / (p.mag_error_ref * p.mag_error_ref))
-                mlow = mlow + (t - mt) if wmag < 0.5 else 0.0
-                if mlow > MAG_RECOVER_S:       # it stayed: the field, learned again
-                    mref, mdev, mlow = (0.0, 0.0, 0.0), (0.0, 0.0), 0.0
-            else:       # the reference: the start-up phase's field (at least MAG_REF_MIN)
-                mref = (n_ref + 1, mref[1] + mn, mref[2] + up)
-            mt = t
-            kpy, kiy = p.kp_yaw * wmag * e_w, kiy * wmag * e_w
-            px += kpy * c20
-            py += kpy * c21
-            pz += kpy * c22
-            ix += kiy * c20
-            iy += kiy * c21
-            iz += kiy * c22
-
-    lim = p.integral_limit
-    oix += ix * dt
-    oiy += iy * dt
-    oiz += iz * dt
-    oix = lim if oix > lim else (-lim if oix < -lim else oix)
-    oiy = lim if oiy > lim else (-lim if oiy < -lim else oiy)
-    oiz = lim if oiz > lim else (-lim if oiz < -lim else oiz)
-    wx, wy, wz = gx + oix, gy + oiy, gz + oiz
-    x0, x1, x2, y0, y1, y2, z0, z1, z2 = _propagate(
-        r00, r01, r02, r10, r11, r12, r20, r21, r22,
-        (wx + px) * dt, (wy + py) * dt, (wz + pz) * dt, p.second_order)
-    return DcmState((x0, x1, x2, y0, y1, y2, z0, z1, z2), (oix, oiy, oiz), (ax, ay, az),
-                    (wx, wy, wz), w, t, vib, err, glp, still_sum, still_n, (dlx, dly, dlz),
-                    (mx_, my_, mz_), aj, (vax, vay, vaz), mref, mdev, mt, mlow)
+def update(state: DcmState, gyro: Sequence[float], accel: Sequence[float],
+           mag: Optional[Sequence[float]], dt: float,
+           params: DcmParams = DcmParams()) -> DcmState:
+    """One DCM step (DcmFilter.update) on an immutable state: returns the new state."""
+    f = DcmFilter(state, params)
+    f.update(gyro, accel, mag, dt)
+    return f.state
 
 
 # -- input checks -------------------------------------------------------------------------
@@ -927,11 +643,11 @@ def matrix(state: DcmState) -> np.ndarray:
 
 
 def mag_trust(state: DcmState, params: DcmParams = DcmParams()) -> float:
-    """The magnetometer trust of robust addition 6 after the state's last field sample (1
-    while the field reference is being learned, and in thesis mode)."""
-    if params.mode == 'thesis' or state.mag_ref[0] < MAG_REF_MIN:
+    """The magnetometer trust after the state's last field sample (1 while the field reference
+    is being learned, and in thesis mode)."""
+    if params.mode == 'thesis' or state.mag.n < MAG_REF_MIN:
         return 1.0
-    dn, du = state.mag_dev
+    dn, du = state.mag.dev
     return 1.0 / (1.0 + (dn * dn + du * du) / (params.mag_error_ref * params.mag_error_ref))
 
 
@@ -960,64 +676,6 @@ def matrix_from_quat(q) -> np.ndarray:
     return rotations.to_rotation(rotations.normalize(rotations.from_xyzw(q)))
 
 
-def load_kernel():
-    """The compiled robust step (dcm_kernel.step), or None without numba. The first call
-    imports numba and loads (the first time ever: compiles) the kernel, ~1-4 s: a node calls
-    it at start-up, not on its first sample."""
-    from . import dcm_kernel
-    return dcm_kernel.step
-
-
-class DcmFilter:
-    """``update`` with the state held in place: the same estimate, several times faster.
-
-    ``f = DcmFilter(state, params); f.update(gyro, accel, mag, dt)`` per sample (arguments
-    as ``update``'s); ``f.state`` is the DcmState, ``f.r`` the rotation (9 floats, row-major;
-    a live view, copy it to keep it). In robust mode with numba installed each update is one
-    call of the compiled ``dcm_kernel.step`` on a flat state array; otherwise (thesis mode,
-    parameters the fast path cannot take, no numba) ``update`` runs.
-    """
-
-    def __init__(self, state: DcmState, params: DcmParams = DcmParams()):
-        self.params = params
-        fast = getattr(params, '_fast', None)
-        self._step = load_kernel() if fast is not None else None
-        if self._step is None:
-            self._state = state
-            return
-        from . import dcm_kernel
-        self._fields = dcm_kernel.fields
-        self._k = np.array(fast + (params.kp_startup, params.still_rate), dtype=float)
-        self._s = dcm_kernel.pack(state)
-
-    @property
-    def compiled(self) -> bool:
-        """True if the updates run the compiled kernel."""
-        return self._step is not None
-
-    def update(self, gyro, accel, mag, dt) -> None:
-        if self._step is None:
-            self._state = update(self._state, gyro, accel, mag, dt, self.params)
-            return
-        gx, gy, gz = gyro
-        ax, ay, az = accel
-        if mag is None:
-            self._step(self._s, self._k, gx, gy, gz, ax, ay, az, 0.0, 0.0, 0.0, False, dt)
-        else:
-            mx, my, mz = mag
-            self._step(self._s, self._k, gx, gy, gz, ax, ay, az, mx, my, mz, True, dt)
-
-    @property
-    def r(self):
-        return self._s[0:9] if self._step is not None else self._state.r
-
-    @property
-    def state(self) -> DcmState:
-        if self._step is None:
-            return self._state
-        return _new(DcmState, self._fields(self._s))
-
-
 def run(gyro: np.ndarray, accel: np.ndarray, mag: Optional[np.ndarray], dt,
         params: DcmParams = DcmParams(), state: Optional[DcmState] = None):
     """Run the filter over N samples; returns (N x 3 x 3 rotations, N x 3 bias, last state).
@@ -1032,14 +690,11 @@ def run(gyro: np.ndarray, accel: np.ndarray, mag: Optional[np.ndarray], dt,
     m_l = np.asarray(mag, dtype=float).tolist() if mag is not None else [None] * n
     if state is None:
         state = initial_state(a_l[0], m_l[0], params)
-    rs = np.empty((n, 12))
+    rs = np.empty((n, 9))
+    bias = np.empty((n, 3))
     f = DcmFilter(state, params)
-    live = f._s[0:12] if f.compiled else None      # R and omega_I
     for k in range(n):
         f.update(g_l[k], a_l[k], m_l[k], float(dts[k]))
-        if live is not None:
-            rs[k] = live
-        else:
-            st = f.state
-            rs[k, :9], rs[k, 9:] = st.r, st.omega_i
-    return rs[:, :9].reshape(n, 3, 3), -rs[:, 9:], f.state
+        rs[k] = f.state.r
+        bias[k] = f.state.omega_i
+    return rs.reshape(n, 3, 3), -bias, f.state

@@ -7,6 +7,7 @@ magnetometer sample chosen by stamp). Every /imu/data_raw sample it answers give
 """
 import sys
 
+from quad_common.events import log
 from quad_common.node import declare, reliable, run, SENSOR_DATA, sensor_data, stamp_to_s
 from quad_common.node import WarnOnce
 from rclpy.node import Node
@@ -14,7 +15,6 @@ from sensor_msgs.msg import Imu, MagneticField
 
 from . import conversions as cv
 from .estimator import DcmEstimator
-from .events import log
 from .parameters import dcm_config, DCM_NODE, orientation_covariance
 
 

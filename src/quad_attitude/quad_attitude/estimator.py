@@ -20,7 +20,7 @@
 * **A disturbed magnetometer** (robust mode: its trust, dcm.mag_trust, below 1/2) is named
   once per episode, its end (trust back above 0.9) too, and a reference learned again.
 
-Log lines are returned as quad_attitude.events.Event (`take_events`); `dropped` counts the
+Log lines are returned as quad_common.events.Event (`take_events`); `dropped` counts the
 samples dropped per reason.
 """
 import collections
@@ -28,9 +28,9 @@ from dataclasses import dataclass, field
 import math
 
 from quad_common import rotations
+from quad_common.events import Event, GapLog
 
 from . import dcm
-from .events import Event, GapLog
 
 MAG_HISTORY = 50        # magnetometer samples kept for the choice by stamp (0.5 s at 100 Hz)
 MAG_LOW, MAG_OK = 0.5, 0.9   # magnetometer trust that starts / ends a disturbance episode
@@ -58,7 +58,6 @@ class DcmEstimator:
                            mag_limit=config.mag_limit)
         self.state = None           # dcm.DcmState once initialised
         self._filter = None         # dcm.DcmFilter from the initial state on
-        dcm.load_kernel()
         self.last_t = None          # stamp of the last sample used [s]
         self.first_t = None         # stamp of the first start-up sample [s]
         self._init_last = None      # stamp of the newest start-up sample [s]
@@ -139,7 +138,7 @@ class DcmEstimator:
 
     def _watch_mag(self, mag):
         p, st = self.cfg.params, self.state
-        n = st.mag_ref[0]
+        n = st.mag.n
         if n < self._mag_n:
             self._events.append(Event('warning', '/imu/mag: the field stayed different from '
                                       f'its reference for {dcm.MAG_RECOVER_S:.0f} s: '
@@ -150,8 +149,9 @@ class DcmEstimator:
         if w < MAG_LOW and not self._mag_low:
             self._mag_low = True
             mn = math.sqrt(sum(c * c for c in mag))       # this sample against the reference
-            dn = mn * n / st.mag_ref[1] - 1.0
-            du = sum(r * c for r, c in zip(st.r[6:9], mag)) / mn - st.mag_ref[2] / n
+            dn = mn * n / st.mag.sum_norm - 1.0
+            up = st.r[6], st.r[7], st.r[8]      # the world's up axis in body
+            du = sum(u * c for u, c in zip(up, mag)) / mn - st.mag.sum_up / n
             self._events.append(Event('warning', '/imu/mag: field differs from its start-up '
                                       f'reference (magnitude {dn * 100:+.1f} %, vertical '
                                       f'component {du:+.3f}): magnetometer distrusted, yaw '

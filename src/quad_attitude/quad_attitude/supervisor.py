@@ -27,7 +27,7 @@ One `Supervisor.step(t, rc, att_imu, att_vision, controller_armed)` per IMU samp
   vision, ``attitude_timeout`` for the IMU), or none yet: motors stopped.
 
 The `Decision` carries the result with named fields; its `events` are the log lines of the
-step (see quad_attitude.events).
+step (see quad_common.events).
 """
 import collections
 from dataclasses import dataclass
@@ -35,8 +35,7 @@ import math
 from typing import NamedTuple, Optional, Sequence, Tuple
 
 from quad_common.contract import RC_SOURCE, RC_THROTTLE, switch_high
-
-from .events import Event, GapLog
+from quad_common.events import Event, GapLog
 
 IMU, VISION = 0, 1       # = quad_interfaces/ControllerStatus SOURCE_IMU, SOURCE_VISION
 SOURCES = ('rc', 'imu', 'vision')

@@ -50,7 +50,7 @@ def test_startup_bias_is_the_still_average():
     i_end = int(ROBUST.startup_time / 0.005) + 1
     assert states[i_end - 5].omega_i == (0.0, 0.0, 0.0)
     np.testing.assert_allclose(dcm.gyro_bias(states[i_end + 1]), bias, atol=5e-4)
-    assert states[-1].still_n == -1
+    assert not states[-1].startup.open
     # the thesis mode has to learn it through the PI loop: after 2 s it is far off
     st = dcm.initial_state(accel[0], None, THESIS)
     for g, a in zip(gyro[:400], accel[:400]):
@@ -69,7 +69,7 @@ def test_startup_average_ends_at_motion_and_leaves_out_its_onset():
     st = dcm.initial_state(accel[0], None, ROBUST)
     for k, (g, a) in enumerate(zip(gyro, accel)):
         st = dcm.update(st, g, a, None, 0.005, ROBUST)
-        if st.still_n == -1:
+        if not st.startup.open:
             break
     assert k * 0.005 < ROBUST.startup_time     # closed by the motion, not by the time
     np.testing.assert_allclose(dcm.gyro_bias(st), bias, atol=1.5e-3)
@@ -144,7 +144,7 @@ def test_accelerometer_misalignment_is_learned_under_rotation():
         err[k_align] = math.sqrt(np.mean(np.square(tilt)))
         if k_align:
             # the tilt-relevant part (perpendicular to up) of the estimate
-            d = np.asarray(st.align)
+            d = np.asarray(st.align.delta)
             u = rs[-1].T @ [0, 0, 1.0]
             np.testing.assert_allclose(d - d.dot(u) * u, -(mis - mis.dot(u) * u),
                                        atol=math.radians(0.3))
@@ -175,10 +175,10 @@ def test_misalignment_gain_falls_with_the_excitation():
                 j += st.accel_weight * float(w @ w) * 0.005
             if k >= 12000:
                 u = rs[k].T @ [0, 0, 1.0]
-                d = np.asarray(st.align)
+                d = np.asarray(st.align.delta)
                 dev.append(np.linalg.norm(d - d.dot(u) * u))
         wander[half] = math.degrees(math.sqrt(np.mean(np.square(dev))))
-        j_end[half] = (st.align_j, j)
+        j_end[half] = (st.align.excitation, j)
     for half in j_end:     # J as the filter keeps it (the rate taken before its bias update)
         assert math.isclose(*j_end[half], rel_tol=1e-4), j_end
     assert wander[dcm.DcmParams().align_info_half] < 0.5 * wander[0.0], wander
@@ -188,7 +188,7 @@ def test_each_measurement_is_compared_with_the_attitude_at_its_own_time():
     """Exact samples (no noise, no bias) of a stand rocking about all three axes, with a
     magnetometer: the robust mode compares sample k with the gyro-propagated attitude at
     k and stays on the truth; the thesis compares it with the attitude at k - 1, one step of
-    omega dt behind, and its P gain follows that error (addition 5)."""
+    omega dt behind, and its P gain follows that error."""
     field = np.array([0.0, 2e-5, -4e-5])       # ENU: north +y, down (northern hemisphere)
 
     def rate(t):
@@ -243,7 +243,7 @@ def test_misalignment_is_applied_in_proportion_to_its_significance():
     rs, gyro, accel = _const_rate_log(12000, 0.005, rate, r0, np.zeros(3), acc_sd=0.1,
                                       accel_fn=lambda t, r, rng: r_mis @ (r.T @ [0, 0, G]))
     _, _, st = dcm.run(gyro, accel, None, 0.005, dcm.DcmParams(use_mag=False))
-    app = np.array([dcm._significant(x, v, on) for x, v in zip(st.align, st.align_var)])
+    app = np.array([dcm._significant(x, v, on) for x, v in zip(st.align.delta, st.align.var)])
     u = rs[-1].T @ [0, 0, 1.0]       # the tilt-relevant part (perpendicular to up)
     np.testing.assert_allclose(app - app.dot(u) * u, -(mis - mis.dot(u) * u),
                                atol=math.radians(0.15))
@@ -253,7 +253,7 @@ def test_disturbed_magnetometer_is_not_followed():
     """A stand rocking under the Earth's field; from 10 s to 25 s a body-fixed offset of 30 %
     of the field (a motor current, iron nearby) is added to the magnetometer. The robust
     mode's field reference (start-up magnitude and dip) sees the disturbance and holds the
-    yaw on the gyro (addition 6); with the trust off (mag_error_ref 10) it follows the
+    yaw on the gyro (the magnetometer trust); with the trust off (mag_error_ref 10) it follows the
     disturbed heading, as the thesis mode does."""
     field = np.array([0.0, 2.1e-5, -4.3e-5])      # ENU: north +y, 64 deg dip
 
@@ -282,7 +282,7 @@ def test_magnetometer_reference_is_learned_again_after_a_disturbed_start():
     """The start-up next to iron: the field is 30 % off for the first 8 s, so the reference
     is the disturbed field and the heading starts wrong. The true field then stays below
     half trust; after MAG_RECOVER_S of it the reference is learned again from the field as
-    it is, and the yaw converges to the truth. The compiled step and the reference agree."""
+    it is, and the yaw converges to the truth."""
     field = np.array([0.0, 2.1e-5, -4.3e-5])
 
     def rate(t):            # still through the start-up, then rocking
@@ -302,12 +302,8 @@ def test_magnetometer_reference_is_learned_again_after_a_disturbed_start():
     relearn = 8.0 + dcm.MAG_RECOVER_S
     assert d[(t > 10.0) & (t < relearn - 1.0)].min() > 5.0, d[(t > 10.0) & (t < relearn)].min()
     assert d[t > 65.0].max() < 1.0, d[t > 65.0].max()
-    ref = dcm.initial_state(accel[0], mag[0], p)
-    for k in range(len(rs)):
-        ref = dcm._update_robust(ref, gyro[k].tolist(), accel[k].tolist(), mag[k].tolist(),
-                                 0.005, p)
-    np.testing.assert_allclose(ref.r, st.r, atol=1e-9)
-    assert ref.mag_ref[0] == st.mag_ref[0] and 0 < st.mag_ref[0] < 14000
+    # learned again after the start-up phase: from MAG_REF_MIN samples (the start-up's had 600)
+    assert st.mag.n == dcm.MAG_REF_MIN
 
 
 def test_mode_thesis_ignores_the_robust_parameters():
@@ -335,7 +331,6 @@ def test_euroc_v101_real_flight_tilt():
         out, _, _ = dcm.run(log.gyro, log.accel, None, dts, p, state=st)
         e = imu_log.tilt_error_deg(out, log.q_true)[sel]
         rms[name] = float(np.sqrt(np.mean(e ** 2)))
-    # measured: robust 1.08 deg, thesis 1.94 deg (ahrs Mahony tuned on this log: 1.74 deg);
-    # issue 13's target is 1.2 deg
+    # measured: robust 1.08 deg, thesis 1.94 deg (ahrs Mahony tuned on this log: 1.74 deg)
     assert rms['robust'] < 1.2, rms
     assert rms['thesis'] == pytest.approx(1.94, abs=0.05), rms

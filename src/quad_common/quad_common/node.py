@@ -3,7 +3,7 @@
 - `run(name, node_class)`: main() of a node, with one-line start-up errors for bad
   parameters and malformed parameter files, exit code 0 on SIGINT/SIGTERM.
 - `spin_node(node)`: the spin loop of every node: rclpy's single-threaded dispatch without most
-  of its per-wait Python (issue 17).
+  of its per-wait Python (bench/bench_spin.py).
 - `declare(node, table)`: declare a quad_common.params table, typed, with its ranges.
 - `set_priority(node, rt_priority, nice)`: the process's CPU priority (quad_common.sched),
   a refusal logged.
@@ -143,7 +143,7 @@ def spin_node(node, until=None, timeout_sec=0.1):
     order; a message taken just before its callback; exceptions propagated), without most of
     its Python per wait: the wait set, the entities' handles and pointers are made again only
     when the node's entities change, no handle context is entered, no Task made per callback.
-    That Python was two thirds of a simple node's CPU (bench/bench_graph.py, issue 17).
+    That Python was two thirds of a simple node's CPU (bench/bench_graph.py).
     SIGINT/SIGTERM wake the wait (rclpy's signal guard condition); `until` is checked at least
     every `timeout_sec`. An entity destroyed by a callback is skipped for the rest of that
     wait. One thread only: no handle is held while waiting, so the node's entities must not be

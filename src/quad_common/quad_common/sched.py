@@ -4,7 +4,7 @@ On a 2-core companion computer the vision path shares its cores with the recorde
 estimators and whatever else runs. At the normal priority a frame waits behind them; at a nice
 value below 0 it still yields to every normal process that wakes up (the kernel's fair
 scheduler gives a woken task its turn); under SCHED_FIFO it runs until it waits again, ahead of
-every normal process (bench/README.md, issue 17). The kernel keeps 5 % of each period for the
+every normal process (bench/README.md, bench_graph.py). The kernel keeps 5 % of each period for the
 normal processes (/proc/sys/kernel/sched_rt_runtime_us), so a runaway real-time thread cannot
 stall the machine. Both need CAP_SYS_NICE, or RLIMIT_RTPRIO / RLIMIT_NICE limits that allow
 them (/etc/security/limits.conf: `USER - rtprio 10`, `USER - nice -10`).

@@ -19,6 +19,7 @@ import threading
 import time
 
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped, QuaternionStamped
+from quad_common import events
 from quad_common.node import (declare, reliable, run, s_to_stamp, SENSOR_DATA, stamp_to_s,
                               WarnOnce)
 from quad_interfaces.msg import LinkStatus, MotorCommand, RcChannels, VslamStatus
@@ -35,6 +36,7 @@ from std_srvs.srv import SetBool, Trigger
 from . import conversions as cv
 from .link import LinkConfig, load_signing_key, MavLink, mavlink, STREAM_IDS
 from .parameters import BRIDGE_NODE, IMU_MESSAGES, problems
+from .setpoints import SetpointGate
 
 
 class BridgeNode(Node):
@@ -53,12 +55,8 @@ class BridgeNode(Node):
         self._last_vision_sent = None
         self.vision_sent = 0
         self._origin_confirmed = False
-        self._rc_override = None  # (RcChannels, rx monotonic)
-        self._rc_override_active = False
-        self._att_target = None  # (QuaternionStamped, rx monotonic)
-        self._thrust = None  # (float, rx monotonic)
-        self._targets_active = False  # attitude targets were being sent
-        self._fell_back = False  # setpoint_fallback_mode was requested for stopped targets
+        self.setpoints = SetpointGate(p['setpoint_timeout'], p['mode'],
+                                      p['setpoint_fallback_mode'])
 
         self.pub_imu = self.create_publisher(Imu, '/imu/data_raw', SENSOR_DATA)
         self.pub_mag = self.create_publisher(MagneticField, '/imu/mag', SENSOR_DATA)
@@ -313,52 +311,36 @@ class BridgeNode(Node):
             self.vision_sent += 1
 
     def _on_rc_override(self, msg):
-        self._rc_override = (msg, time.monotonic())
+        self.setpoints.set_rc_override(msg, time.monotonic())
 
     def _on_att_target(self, msg):
-        self._att_target = (msg, time.monotonic())
+        self.setpoints.set_attitude_target(msg, time.monotonic())
 
     def _on_thrust(self, msg):
-        self._thrust = (float(msg.data), time.monotonic())
+        self.setpoints.set_thrust(msg.data, time.monotonic())
 
-    def _fresh(self, item, now):
-        return item is not None and now - item[1] <= self.p['setpoint_timeout']
-
-    def _stop_setpoints(self, why):
-        if self._rc_override_active:
-            self._rc_override_active = False
+    def _release_rc(self, why):
+        if why is not None:
             self.link.send_as_gcs('rc_channels_override', self.link.system_id or 0,
                                   self.p['target_component'], *([0] * 8), *([0] * 10))
             self.get_logger().warning(f'RC override released ({why})')
 
+    def _stop_setpoints(self, why):
+        self._release_rc(self.setpoints.release(why))
+
     def _send_setpoints(self):
-        now = time.monotonic()
-        connected = self.link.state().connected
-        if self.p['rc_override_enabled']:
-            if connected and self._fresh(self._rc_override, now):
-                vals = cv.rc_override_values(self._rc_override[0].channels_us)
-                self.link.send_as_gcs('rc_channels_override', self.link.system_id or 0,
-                                      self.p['target_component'], *vals)
-                self._rc_override_active = True
-            else:
-                self._stop_setpoints('stale source' if connected else 'link lost')
-        if not self.p['attitude_target_enabled']:
-            return
-        fresh = connected and self._fresh(self._att_target, now) and \
-            self._fresh(self._thrust, now)
-        fallback = self.p['setpoint_fallback_mode'].upper()
-        if not fresh and self._targets_active:
-            self._targets_active = False
-            if fallback and connected:
-                self._fell_back = self._request_mode(fallback)
-                self.get_logger().warning(f'attitude targets stopped: autopilot to {fallback}')
-        if fresh:
-            if self._fell_back and self._request_mode(self.p['mode'].upper()):
-                self._fell_back = False
-                self.get_logger().info(f'attitude targets again: autopilot to '
-                                       f'{self.p["mode"].upper()}')
-            self._targets_active = True
-            o = self._att_target[0].quaternion
+        tick = self.setpoints.tick(time.monotonic(), self.link.state().connected,
+                                   self._request_mode, self.p['rc_override_enabled'],
+                                   self.p['attitude_target_enabled'])
+        if tick.rc_override is not None:
+            vals = cv.rc_override_values(tick.rc_override.channels_us)
+            self.link.send_as_gcs('rc_channels_override', self.link.system_id or 0,
+                                  self.p['target_component'], *vals)
+        self._release_rc(tick.rc_release)
+        events.log(tick.events, self.get_logger(), self._warn_once)
+        if tick.target is not None:
+            target, thrust = tick.target
+            o = target.quaternion
             try:
                 q = cv.quat_enu_flu_to_ned_frd((o.x, o.y, o.z, o.w))
             except ValueError:
@@ -368,8 +350,7 @@ class BridgeNode(Node):
             ignore_rates = 0b00000111
             self.link.send('set_attitude_target', int(boot * 1e3) & 0xFFFFFFFF,
                            self.link.system_id or 0, self.p['target_component'],
-                           ignore_rates, [float(v) for v in q], 0.0, 0.0, 0.0,
-                           float(min(1.0, max(0.0, self._thrust[0]))))
+                           ignore_rates, [float(v) for v in q], 0.0, 0.0, 0.0, thrust)
 
     def _set_mode_args(self, mode):
         """COMMAND_LONG arguments of DO_SET_MODE to `mode` (a name), None if unknown."""

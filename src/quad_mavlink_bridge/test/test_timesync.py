@@ -85,7 +85,7 @@ def _stall_and_burst(stall=3.0, catch_up=4.0, hz=200.0):
 
 
 def test_clock_stall_then_burst_is_neither_reboot_nor_step():
-    # The machine-load case of issue 14: a ~3 s stall, then a burst that catches up.
+    # A loaded machine: a ~3 s stall, then a burst that catches up.
     boot, rx = _stall_and_burst(stall=3.0, catch_up=4.0)
     sync = TimeSync()
     flags = _run(sync, boot, rx)

@@ -141,6 +141,7 @@ CAMERA_NODE = (
 
 FILTER_DEFAULTS = defaults(FILTER)
 GYRO_DEFAULTS = {GYRO_FIELDS[p.name]: p.default for p in GYRO}   # by GyroConfig field
+NODE_DEFAULTS = defaults(NODE)
 
 
 # -- the shipped files, written from the tables ---------------------------------------------

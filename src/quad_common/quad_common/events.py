@@ -1,7 +1,8 @@
 """What the pure cores have to say (pure Python): log events and the IMU-gap throttle.
 
-The cores (Supervisor, DcmEstimator) do not log: they return `Event`s, which their node
-writes to the ROS log (an event with a `once` key only the first time that key comes up).
+The cores (quad_attitude's Supervisor and DcmEstimator, quad_vslam's VslamEstimator) do not
+log: they return `Event`s, which their node writes to the ROS log with `log` (an event with a
+`once` key only the first time that key comes up).
 """
 from typing import NamedTuple, Optional
 
