@@ -45,9 +45,10 @@ import math
 from typing import NamedTuple, Optional, Sequence
 
 import numpy as np
+from quad_common import contract
 from quad_common import rotations
 
-G0 = 9.80665  # standard gravity [m/s^2]
+G0 = contract.STANDARD_GRAVITY  # [m/s^2]
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,8 @@
 """Constants of the interface contract (docs/CONTRACT.md), named once.
 
 RC map of quad_interfaces/RcChannels (index 0 = channel 1) and rotor order of
-quad_interfaces/MotorCommand (index 0 = rotor 1 = front), FLU body axes.
+quad_interfaces/MotorCommand (index 0 = rotor 1 = front), FLU body axes; the forward camera
+mount and standard gravity.
 """
 # RC channel indices into RcChannels.channels_us
 RC_ROLL = 0
@@ -24,6 +25,12 @@ ROTOR_REAR = 2         # -x
 ROTOR_LEFT = 3         # +y
 PWM_MIN_US = 1000
 PWM_MAX_US = 2000
+
+# camera_optical (x right, y down, z forward) -> base_link (FLU) of a forward-looking camera:
+# its columns are the optical axes in the body (REP-103)
+R_BODY_CAM_FORWARD = ((0.0, 0.0, 1.0), (-1.0, 0.0, 0.0), (0.0, -1.0, 0.0))
+
+STANDARD_GRAVITY = 9.80665  # [m/s^2]: the DCM's default |g| and MAVLink's milli-g unit
 
 
 def switch_high(channels_us, index):

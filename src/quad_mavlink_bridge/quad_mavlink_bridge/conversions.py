@@ -26,10 +26,11 @@ builders at the end take plain numbers and fill message objects.
 import math
 
 import numpy as np
+from quad_common import contract
 from quad_common import frames
 from quad_common import rotations as rot
 
-STANDARD_GRAVITY = 9.80665  # [m/s^2] per g (MAVLink milli-g is based on it)
+STANDARD_GRAVITY = contract.STANDARD_GRAVITY  # [m/s^2] per g (MAVLink's milli-g)
 MILLIG_TO_MPS2 = STANDARD_GRAVITY * 1e-3  # [m/s^2 per mG]
 MRAD_TO_RAD = 1e-3  # [rad/s per mrad/s]
 MGAUSS_TO_TESLA = 1e-7  # [T per mgauss]: 1 gauss = 1e-4 T

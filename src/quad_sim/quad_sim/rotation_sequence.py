@@ -37,11 +37,14 @@ import sys
 
 import cv2
 import numpy as np
+from quad_common import contract
 from quad_common import rotations as rot
 import yaml
 
-G = 9.81  # [m/s^2], as quad_sim's params.py
-R_BODY_CAM_FORWARD = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+from .params import VehicleParams
+
+G = VehicleParams().g  # the simulator's gravity [m/s^2]
+R_BODY_CAM_FORWARD = np.array(contract.R_BODY_CAM_FORWARD)
 PROFILES = ('static', 'slow', 'hand', 'fast')
 _UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-12)
 

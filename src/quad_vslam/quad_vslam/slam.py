@@ -22,6 +22,7 @@ import time
 
 import cv2
 import numpy as np
+from quad_common import contract
 
 from . import features as feat
 from . import image_rotation as irot
@@ -36,7 +37,7 @@ TRACKING = 1
 LOST = 2
 
 # camera_optical (z forward, x right, y down) looking along base_link +x (FLU).
-R_BODY_CAM_FORWARD = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+R_BODY_CAM_FORWARD = np.array(contract.R_BODY_CAM_FORWARD)
 Q_BODY_CAM_FORWARD = quat.from_rotation(R_BODY_CAM_FORWARD)
 
 

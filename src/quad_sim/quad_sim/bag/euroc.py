@@ -22,6 +22,7 @@ import decimal
 import pathlib
 
 import numpy as np
+from quad_common import contract
 from quad_common import rotations as rot
 import yaml
 
@@ -35,7 +36,7 @@ IMU_ROTATIONS = {'euroc': R_FLU_IMU_EUROC, 'identity': np.eye(3)}
 
 # camera_optical (z forward, x right, y down) looking along base_link +x: the mount that
 # sim_node's and vslam_node's camera_mount_rpy_deg rotate (R_body_cam = R(rpy) R_FORWARD).
-R_BODY_CAM_FORWARD = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+R_BODY_CAM_FORWARD = np.array(contract.R_BODY_CAM_FORWARD)
 
 TRUTH_DIR = 'state_groundtruth_estimate0'
 
