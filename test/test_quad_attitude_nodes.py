@@ -85,6 +85,29 @@ def _wait_sub(g, *pubs):
         assert g.wait_for_subscriber(p, timeout=15.0), 'node did not subscribe'
 
 
+def _prime(streams, t, timeout=15.0):
+    """Publish still samples (5 ms stamps from t, a magnetometer sample every 4th) to each
+    dcm_node of `streams` ((raw publisher, mag publisher, rotation, output collector)) until
+    every one has answered, and return the next stamp. A publisher that sees the node's
+    subscription (`_wait_sub`) does not mean the node's best-effort reader has matched the
+    publisher yet: what comes before that is dropped, so a test counting its outputs starts
+    after this. Stamps stay contiguous (no gap warning)."""
+    deadline = time.monotonic() + timeout
+    k = 0
+    while not all(len(s[3]) for s in streams):
+        assert time.monotonic() < deadline, 'dcm_node did not answer the priming samples'
+        for raw, mag, r, _ in streams:
+            if k % 4 == 0:
+                mag.publish(_mag(t, r))
+            raw.publish(_raw(t, r))
+        t += 0.005
+        k += 1
+        time.sleep(0.002)
+    for s in streams:
+        s[3].clear()
+    return t
+
+
 def test_dcm_node_level_tilted_and_bad_input(tmp_path):
     with RosGraph(tmp_path) as g:
         a = g.start('quad_attitude', 'dcm_node', name='dcm_a')
@@ -102,11 +125,12 @@ def test_dcm_node_level_tilted_and_bad_input(tmp_path):
 
         r_level = matrix_from_euler(0.0, 0.0, math.pi / 2)    # level, facing north
         r_tilt = matrix_from_euler(math.radians(15), math.radians(-10), math.radians(30))
+        t0 = _prime([(raw_a, mag_a, r_level, out_a), (raw_b, mag_b, r_tilt, out_b)], 90.0)
         good = []
         bad = set()
-        t = 100.0
+        t = t0
         for k in range(300):
-            t = 100.0 + k * 0.005
+            t = t0 + k * 0.005
             if k % 4 == 0:
                 mag_a.publish(_mag(t, r_level))
                 mag_b.publish(_mag(t, r_tilt))
@@ -152,8 +176,8 @@ def test_dcm_node_level_tilted_and_bad_input(tmp_path):
         # the gap (counted per stretch: best-effort delivery to this busy process may drop
         # some on a loaded machine).
         st = np.array(stamps)
-        t_bad, t_gap = 100.0 + 150 * 0.005, t
-        for lo, hi in ((100.0, t_bad), (t_bad, t_gap + 1e-6), (t_gap + 0.4, last + 1e-6)):
+        t_bad, t_gap = t0 + 150 * 0.005, t
+        for lo, hi in ((t0 - 1e-6, t_bad), (t_bad, t_gap + 1e-6), (t_gap + 0.4, last + 1e-6)):
             n = int(np.sum((st > lo) & (st < hi)))
             assert n >= 20, f'{n} outputs in ({lo:.3f}, {hi:.3f}): {len(st)} in all'
         for m in out_a.msgs:
