@@ -47,6 +47,7 @@
     rt_priority: 10  # SCHED_FIFO priority of the node's threads (1..99): a frame is processed ahead of every normal process; 0 = normal scheduling at nice. Needs CAP_SYS_NICE or an rtprio limit, else a warning and nice
     nice: -10  # nice value of the node's threads when rt_priority is 0 or refused: below 0 weighs the vision path above normal processes; needs CAP_SYS_NICE or a nice limit, else a warning and the normal priority
     gyro_noise: 0.001  # gyro white-noise density in the filter [rad/s/sqrt(Hz)]
+    gyro_scale_noise: 0.1  # relative error of the gyro's rotation against the images' (scale factor, axis misalignment to the camera, the parallax of a rotation about a point behind the camera): rate noise of this fraction of the rate, over a frame interval; 0 = the white noise alone
     gyro_bias_walk: 0.0001  # gyro bias random walk [rad/s^2/sqrt(Hz)]
     gyro_init_bias_std: 0.1  # initial gyro bias std; MEMS gyros start several deg/s off (EuRoC's ADIS16448: 4.5 deg/s) [rad/s]
     latency_compensation: true  # gyro model: apply each frame at its capture stamp through the IMU buffer

@@ -11,8 +11,14 @@ interval Δt with mean measured rate ω_m (camera axes):
 
     r' = r + (v + V)Δt,  q' = q ⊗ q((ω_m − b − n_g)Δt),  v' = v + V,  b' = b + n_b
 
-V = aΔt (acceleration noise, as in the thesis), n_g the gyro white noise averaged over Δt
-(variance σ_g²/Δt for a noise density σ_g), n_b the bias random walk (variance σ_b²Δt).
+V = aΔt (acceleration noise, as in the thesis), n_g the gyro rate noise averaged over Δt,
+n_b the bias random walk (variance σ_b²Δt). n_g has two parts: the white noise (variance
+σ_g²/Δt for a noise density σ_g) and a part proportional to the rate, (s |ω_m − b|)² T/Δt, so
+that over an interval T (the frame interval, `dt_ref`) the rotation is uncertain by a fraction
+s of itself: the gyro's rotation and the images' differ by the scale factor, by the axes'
+misalignment to the camera and by the parallax of a rotation about a point behind the camera
+(a hand, a gimbal), each in proportion to the rotation. Without it (s = 0) a fast turn's few
+per cent of difference can only go into the bias.
 Jacobians follow eq. 4.13–4.16 with ω replaced by ω_m − b:
 F_qq = M_R(q(ωΔt)), F_qb = −M_L(q) ∂q(ωΔt)/∂ω.
 """
@@ -74,19 +80,24 @@ def _jacobians(q, w, qw, dt):
     return F, G
 
 
-def noise_variances(dt, sigma_a, gyro_noise, bias_walk, dt_ref=0.0):
+def noise_variances(dt, sigma_a, gyro_noise, bias_walk, dt_ref=0.0, rate=0.0, scale_noise=0.0):
     """Diagonal of P_n for n = [V, n_g, n_b] over an interval dt [s].
 
     σ_a [unit/s²] like the constant-velocity model (scaled as continuous noise when
-    dt_ref > 0), gyro_noise σ_g [rad/s/√Hz], bias_walk σ_b [rad/s²/√Hz].
+    dt_ref > 0), gyro_noise σ_g [rad/s/√Hz], bias_walk σ_b [rad/s²/√Hz]; scale_noise s [-]
+    of the rate |ω_m − b| = rate [rad/s] (module docstring; over dt_ref, or dt when 0).
     """
     k = dt * dt_ref if dt_ref > 0.0 else dt * dt
-    return np.concatenate([np.full(3, sigma_a ** 2 * k),
-                           np.full(3, gyro_noise ** 2 / max(dt, 1e-9)),
+    dt = max(dt, 1e-9)
+    g = gyro_noise ** 2 / dt
+    if scale_noise > 0.0:
+        g += (scale_noise * rate) ** 2 * (dt_ref if dt_ref > 0.0 else dt) / dt
+    return np.concatenate([np.full(3, sigma_a ** 2 * k), np.full(3, g),
                            np.full(3, bias_walk ** 2 * dt)])
 
 
-def propagate_camera(xc, Pcc, segments, sigma_a, gyro_noise, bias_walk, dt_ref=0.0):
+def propagate_camera(xc, Pcc, segments, sigma_a, gyro_noise, bias_walk, dt_ref=0.0,
+                     scale_noise=0.0):
     """Propagate the camera state and its covariance block over (dt, ω_m) segments.
 
     Returns (x_c', P_cc', Φ) with Φ the product of the F's, so that the camera–feature
@@ -101,7 +112,8 @@ def propagate_camera(xc, Pcc, segments, sigma_a, gyro_noise, bias_walk, dt_ref=0
         rate = w - x[B_SL]
         qw = quat.from_rotvec(rate * dt)
         F, G = _jacobians(x[Q_SL], rate, qw, dt)
-        pn = noise_variances(dt, sigma_a, gyro_noise, bias_walk, dt_ref)
+        pn = noise_variances(dt, sigma_a, gyro_noise, bias_walk, dt_ref,
+                             float(np.sqrt(rate @ rate)), scale_noise)
         x = predict_state(x, w, dt, qw)
         P = F @ P @ F.T + (G * pn) @ G.T
         Phi = F @ Phi
@@ -109,10 +121,10 @@ def propagate_camera(xc, Pcc, segments, sigma_a, gyro_noise, bias_walk, dt_ref=0
     return x, 0.5 * (P + P.T), Phi
 
 
-def predict(x, P, segments, sigma_a, gyro_noise, bias_walk, dt_ref=0.0):
+def predict(x, P, segments, sigma_a, gyro_noise, bias_walk, dt_ref=0.0, scale_noise=0.0):
     """Predict the full state x (13 + k) and P in place over the segments (block structure)."""
     xc, Pcc, Phi = propagate_camera(x[:CAM_DIM], P[:CAM_DIM, :CAM_DIM], segments, sigma_a,
-                                    gyro_noise, bias_walk, dt_ref)
+                                    gyro_noise, bias_walk, dt_ref, scale_noise)
     x[:CAM_DIM] = xc
     P[:CAM_DIM, :CAM_DIM] = Pcc
     if x.size > CAM_DIM:

@@ -40,8 +40,10 @@ from .params import GYRO_DEFAULTS as _D
 @dataclass
 class GyroConfig:
     """Options beyond the thesis; defaults, units and ranges of the node parameters:
-    params.GYRO (names there: gyro_bias_walk = bias_walk, gyro_init_bias_std = init_bias_std)."""
+    params.GYRO (names there: gyro_bias_walk = bias_walk, gyro_init_bias_std = init_bias_std,
+    gyro_scale_noise = scale_noise)."""
     gyro_noise: float = _D['gyro_noise']
+    scale_noise: float = _D['scale_noise']
     bias_walk: float = _D['bias_walk']
     init_bias_std: float = _D['init_bias_std']
     latency_compensation: bool = _D['latency_compensation']
@@ -300,7 +302,7 @@ class GyroVslam(slam.Vslam):
         if self.t_filter is not None:
             segs = self._segments(self.t_filter, t)
             gm.predict(self.x, self.P, segs, self.cfg.sigma_a, self.gcfg.gyro_noise,
-                       self.gcfg.bias_walk, self.cfg.noise_dt_ref)
+                       self.gcfg.bias_walk, self.cfg.noise_dt_ref, self.gcfg.scale_noise)
 
     # -- internals -------------------------------------------------------------------------
     def _attitude_of(self, xc):
@@ -312,7 +314,8 @@ class GyroVslam(slam.Vslam):
 
     def _propagate(self, xc, Pcc, segs):
         return gm.propagate_camera(xc, Pcc, segs, self.cfg.sigma_a, self.gcfg.gyro_noise,
-                                   self.gcfg.bias_walk, self.cfg.noise_dt_ref)
+                                   self.gcfg.bias_walk, self.cfg.noise_dt_ref,
+                                   self.gcfg.scale_noise)
 
     def _refresh_fast(self):
         """Output state = filter state propagated from t_filter to the newest IMU sample."""

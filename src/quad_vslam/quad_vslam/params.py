@@ -104,6 +104,10 @@ MOTION_MODELS = ('constant_velocity', 'gyro')
 GYRO = (
     Param('gyro_noise', 1.0e-3, 'gyro white-noise density in the filter', 'rad/s/sqrt(Hz)',
           (1e-7, 1.0)),
+    Param('gyro_scale_noise', 0.1, "relative error of the gyro's rotation against the images' "
+          '(scale factor, axis misalignment to the camera, the parallax of a rotation about a '
+          'point behind the camera): rate noise of this fraction of the rate, over a frame '
+          'interval; 0 = the white noise alone', '', (0.0, 1.0)),
     Param('gyro_bias_walk', 1.0e-4, 'gyro bias random walk', 'rad/s^2/sqrt(Hz)', (0.0, 1.0)),
     Param('gyro_init_bias_std', 0.1, 'initial gyro bias std; MEMS gyros start several deg/s '
           "off (EuRoC's ADIS16448: 4.5 deg/s)", 'rad/s', (0.0, 1.0)),
@@ -119,7 +123,8 @@ GYRO = (
           (2.0, 1000.0)),
 )
 GYRO_FIELDS = {p.name: p.name for p in GYRO}
-GYRO_FIELDS.update(gyro_bias_walk='bias_walk', gyro_init_bias_std='init_bias_std')
+GYRO_FIELDS.update(gyro_bias_walk='bias_walk', gyro_init_bias_std='init_bias_std',
+                   gyro_scale_noise='scale_noise')
 
 VSLAM_NODE = FILTER + NODE + GYRO
 

@@ -65,6 +65,26 @@ def test_integration_of_a_rate_ramp_about_a_fixed_axis():
     assert gm.segments_between(times, gyros, 0.1, 0.1) == []
 
 
+def test_scale_noise_makes_a_turn_uncertain_by_that_fraction_of_itself():
+    """Over one frame interval T at a constant rate, the rate-proportional gyro noise adds
+    (s |omega| T)^2 to the attitude variance about each axis (small angles: dtheta = 2 dq_vec),
+    however the interval is cut into IMU samples; without a rate it adds nothing."""
+    x = np.zeros(13)
+    x[3:7] = quat.IDENTITY
+    T, s = 1.0 / 30.0, 0.1
+
+    def added(w, n):
+        segs = [(T / n, np.asarray(w, float))] * n
+        _, p0, _ = gm.propagate_camera(x, np.zeros((13, 13)), segs, 1.0, 1e-3, 0.0, T)
+        _, p1, _ = gm.propagate_camera(x, np.zeros((13, 13)), segs, 1.0, 1e-3, 0.0, T, s)
+        return 4.0 * np.diag(p1 - p0)[4:7]
+
+    for n in (1, 7):
+        np.testing.assert_allclose(added([0.0, 0.0, 2.0], n), (s * 2.0 * T) ** 2, rtol=0.02)
+        np.testing.assert_allclose(added([1.2, -0.9, 0.0], n), (s * 1.5 * T) ** 2, rtol=0.02)
+    np.testing.assert_allclose(added([0.0, 0.0, 0.0], 7), 0.0, atol=1e-18)
+
+
 def test_block_prediction_equals_dense_prediction():
     rng = np.random.default_rng(5)
     x = np.concatenate([_state(rng), rng.normal(size=12)])
