@@ -1,7 +1,8 @@
 # autopilot_node parameters (quad_attitude; the stable-mode outer loop for
 # an autopilot that holds attitude itself: GUIDED_NOGPS attitude + thrust targets through
 # bridge_node), written from the table in quad_attitude/parameters.py (edit it there, then
-# rewrite this file with QUAD_WRITE_PARAMS=1 python -m pytest src/quad_attitude/test). Use with:
+# rewrite this file
+# with scripts/write_params.py). Use with:
 #   scripts/ros2run quad_attitude autopilot_node --ros-args \
 #     --params-file src/quad_attitude/config/autopilot.yaml
 /autopilot_node:

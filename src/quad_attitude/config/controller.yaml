@@ -1,6 +1,7 @@
 # controller_node parameters (quad_attitude; two-loop PID, thesis
 # Table 3.4 gains), written from the table in quad_attitude/parameters.py (edit it there,
-# then rewrite this file with QUAD_WRITE_PARAMS=1 python -m pytest src/quad_attitude/test). Use with:
+# then rewrite this file
+# with scripts/write_params.py). Use with:
 #   scripts/ros2run quad_attitude controller_node --ros-args \
 #     --params-file src/quad_attitude/config/controller.yaml
 # Per-axis gains: rate_cmd = kp e + ki integral(e), u = kd (rate_cmd - omega); u is a

@@ -1,6 +1,6 @@
 # dcm_node parameters (quad_attitude; DCM estimator, thesis section 3.2),
-# written from the table in quad_attitude/parameters.py (edit it there, then rewrite this file with
-# QUAD_WRITE_PARAMS=1 python -m pytest src/quad_attitude/test). Use with:
+# written from the table in quad_attitude/parameters.py (edit it there, then rewrite this file
+# with scripts/write_params.py). Use with:
 #   scripts/ros2run quad_attitude dcm_node --ros-args \
 #     --params-file src/quad_attitude/config/dcm.yaml
 /dcm_node:

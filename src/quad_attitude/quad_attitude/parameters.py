@@ -3,12 +3,13 @@
 Each node declares its parameters from its table (quad_common.node.declare) and builds its
 core's configuration with `dcm_config` / `controller_config`; `config/dcm.yaml`,
 `config/controller.yaml` and the parameter tables of the package README are written from the
-tables, and test/test_parameters.py fails when they differ (run it with QUAD_WRITE_PARAMS=1
-to rewrite them after changing a table). Defaults come from the cores' dataclasses.
+tables, by `shipped` (scripts/write_params.py rewrites them; test/test_parameters.py fails when
+they differ). Defaults come from the cores' dataclasses.
 """
 import math
+import pathlib
 
-from quad_common.params import defaults, Param
+from quad_common.params import defaults, markdown, Param, Shipped, yaml_text
 
 from . import controller as ctl
 from . import dcm
@@ -100,8 +101,8 @@ DCM_NODE = (
 )
 
 DCM_YAML_HEADER = """dcm_node parameters (quad_attitude; DCM estimator, thesis section 3.2),
-written from the table in quad_attitude/parameters.py (edit it there, then rewrite this file with
-QUAD_WRITE_PARAMS=1 python -m pytest src/quad_attitude/test). Use with:
+written from the table in quad_attitude/parameters.py (edit it there, then rewrite this file
+with scripts/write_params.py). Use with:
   scripts/ros2run quad_attitude dcm_node --ros-args \\
     --params-file src/quad_attitude/config/dcm.yaml"""
 
@@ -206,7 +207,8 @@ CONTROLLER_NODE = _axis('roll') + _axis('pitch') + _axis('yaw') + (
 
 CONTROLLER_YAML_HEADER = """controller_node parameters (quad_attitude; two-loop PID, thesis
 Table 3.4 gains), written from the table in quad_attitude/parameters.py (edit it there,
-then rewrite this file with QUAD_WRITE_PARAMS=1 python -m pytest src/quad_attitude/test). Use with:
+then rewrite this file
+with scripts/write_params.py). Use with:
   scripts/ros2run quad_attitude controller_node --ros-args \\
     --params-file src/quad_attitude/config/controller.yaml
 Per-axis gains: rate_cmd = kp e + ki integral(e), u = kd (rate_cmd - omega); u is a
@@ -287,7 +289,8 @@ AUTOPILOT_NODE = tuple(p for p in CONTROLLER_NODE if p.name in _AUTOPILOT_SHARED
 AUTOPILOT_YAML_HEADER = """autopilot_node parameters (quad_attitude; the stable-mode outer loop for
 an autopilot that holds attitude itself: GUIDED_NOGPS attitude + thrust targets through
 bridge_node), written from the table in quad_attitude/parameters.py (edit it there, then
-rewrite this file with QUAD_WRITE_PARAMS=1 python -m pytest src/quad_attitude/test). Use with:
+rewrite this file
+with scripts/write_params.py). Use with:
   scripts/ros2run quad_attitude autopilot_node --ros-args \\
     --params-file src/quad_attitude/config/autopilot.yaml"""
 
@@ -304,3 +307,16 @@ def autopilot_config(values):
                          max_pair_gap=values['max_pair_gap'],
                          stop_on_vision_loss=values['on_vision_loss'] != 'imu')
     return params, sup, ap, problems
+
+
+def shipped(pkg_dir):
+    """The config files and README tables of the package at pkg_dir (quad_common.params)."""
+    pkg = pathlib.Path(pkg_dir)
+    nodes = (('dcm_node', DCM_NODE, DCM_YAML_HEADER, 'dcm.yaml'),
+             ('controller_node', CONTROLLER_NODE, CONTROLLER_YAML_HEADER, 'controller.yaml'),
+             ('autopilot_node', AUTOPILOT_NODE, AUTOPILOT_YAML_HEADER, 'autopilot.yaml'))
+    return Shipped(
+        tuple((pkg / 'config' / f, yaml_text(n, t, h)) for n, t, h, f in nodes),
+        pkg / 'README.md',
+        tuple((f'<!-- {n} parameters: written from quad_attitude/parameters.py -->\n',
+               f'<!-- end of {n} parameters -->\n', markdown(t)) for n, t, _, _ in nodes))

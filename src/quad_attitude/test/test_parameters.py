@@ -1,49 +1,23 @@
-"""dcm_node's and controller_node's parameter tables are the single source of their config
-files and README tables. Run with QUAD_WRITE_PARAMS=1 to rewrite both after changing a table.
-"""
+"""dcm_node's, controller_node's and autopilot_node's parameter tables are the single source
+of their config files and README tables (scripts/write_params.py rewrites them)."""
 import math
-import os
 import pathlib
 
 import pytest
 from quad_attitude import controller as ctl
 from quad_attitude import dcm
 from quad_attitude.estimator import EstimatorConfig
-from quad_attitude.parameters import (autopilot_config, AUTOPILOT_NODE, AUTOPILOT_YAML_HEADER,
-                                      controller_config, CONTROLLER_NODE,
-                                      CONTROLLER_YAML_HEADER, dcm_config, DCM_NODE,
-                                      DCM_YAML_HEADER, orientation_covariance)
+from quad_attitude.parameters import (autopilot_config, AUTOPILOT_NODE, controller_config,
+                                      CONTROLLER_NODE, dcm_config, DCM_NODE,
+                                      orientation_covariance, shipped)
 from quad_attitude.supervisor import SupervisorConfig
-from quad_common.params import check_block, defaults, markdown, yaml_text
+from quad_common.params import defaults, shipped_problems, WRITE_COMMAND
 
 PKG = pathlib.Path(__file__).resolve().parents[1]
-README = PKG / 'README.md'
-WRITE = os.environ.get('QUAD_WRITE_PARAMS') == '1'
-NODES = [('dcm_node', DCM_NODE, DCM_YAML_HEADER, 'dcm.yaml'),
-         ('controller_node', CONTROLLER_NODE, CONTROLLER_YAML_HEADER, 'controller.yaml'),
-         ('autopilot_node', AUTOPILOT_NODE, AUTOPILOT_YAML_HEADER, 'autopilot.yaml')]
 
 
-def _markers(node):
-    return (f'<!-- {node} parameters: written from quad_attitude/parameters.py -->\n',
-            f'<!-- end of {node} parameters -->\n')
-
-
-@pytest.mark.parametrize('node,table,header,file', NODES)
-def test_config_yaml_is_the_table(node, table, header, file):
-    path = PKG / 'config' / file
-    want = yaml_text(node, table, header)
-    if WRITE:
-        path.write_text(want)
-    assert path.read_text() == want, \
-        f'config/{file} differs from the table: QUAD_WRITE_PARAMS=1 rewrites it'
-
-
-@pytest.mark.parametrize('node,table,header,file', NODES)
-def test_readme_table_is_the_table(node, table, header, file):
-    begin, end = _markers(node)
-    problem = check_block(README, begin, end, markdown(table), WRITE)
-    assert problem is None, problem + ' (QUAD_WRITE_PARAMS=1 rewrites it)'
+def test_config_files_and_readme_tables_are_the_tables():
+    assert shipped_problems(shipped(PKG)) == [], f'run {WRITE_COMMAND}'
 
 
 @pytest.mark.parametrize('table', [DCM_NODE, CONTROLLER_NODE, AUTOPILOT_NODE])

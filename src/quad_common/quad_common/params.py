@@ -3,8 +3,13 @@
 A node declares its parameters from its table (quad_common.node.declare), the package's
 YAML config and its README table are written from it (`yaml_text`, `markdown`), and a test
 compares the shipped files with what the table gives, so defaults cannot disagree.
+
+One convention in every package: its parameter module has `shipped(pkg_dir) -> Shipped` (the
+files and README blocks its tables give); `scripts/write_params.py` rewrites them all, and the
+package's test asserts `shipped_problems(shipped(pkg_dir)) == []`.
 """
 from dataclasses import dataclass
+import pathlib
 
 
 @dataclass(frozen=True)
@@ -83,13 +88,36 @@ def replace_block(text, begin, end, body):
     return text[:i + len(begin)] + body + text[j:], old
 
 
-def check_block(path, begin, end, body, write=False):
-    """None when the file at path holds body between the marker lines, else what is wrong;
-    with write, the block is rewritten first (e.g. QUAD_WRITE_PARAMS=1 in a package's test)."""
-    text, old = replace_block(path.read_text(), begin, end, body)
-    if old is None:
-        return f'{path.name} has no {begin.strip()} ... {end.strip()} block'
-    if write:
-        path.write_text(text)
-        old = body
-    return None if old == body else f'{path.name}: the parameter table differs from the table'
+WRITE_COMMAND = 'scripts/write_params.py'
+
+
+@dataclass(frozen=True)
+class Shipped:
+    """What a package's parameter tables give: whole files and README blocks."""
+    files: tuple        # ((path, text), ...): config/*.yaml
+    readme: pathlib.Path
+    blocks: tuple       # ((begin marker, end marker, body), ...) in the README
+
+
+def shipped_problems(shipped, write=False):
+    """What differs between the files and the tables (empty: nothing); with write, the files
+    are rewritten first."""
+    problems = []
+    for path, text in shipped.files:
+        path = pathlib.Path(path)
+        if write and (not path.exists() or path.read_text() != text):
+            path.write_text(text)
+        if path.read_text() != text:
+            problems.append(f'{path.name} differs from its table')
+    text = new = shipped.readme.read_text()
+    for begin, end, body in shipped.blocks:
+        new, old = replace_block(new, begin, end, body)
+        if old is None:
+            problems.append(f'{shipped.readme.name} has no {begin.strip()} ... {end.strip()} '
+                            'block')
+        elif old != body and not write:
+            problems.append(f'{shipped.readme.name}: the {begin.strip()} table differs from '
+                            'its table')
+    if write and new != text:
+        shipped.readme.write_text(new)
+    return problems

@@ -1,6 +1,6 @@
 # bridge_node parameters (quad_mavlink_bridge), written from the table in
 # quad_mavlink_bridge/parameters.py (edit it there, then rewrite this file with
-# QUAD_WRITE_PARAMS=1 python -m pytest src/quad_mavlink_bridge/test). Use with:
+# scripts/write_params.py). Use with:
 #   scripts/ros2run quad_mavlink_bridge bridge_node --ros-args \
 #     --params-file src/quad_mavlink_bridge/config/bridge.yaml -p connection_url:=/dev/ttyUSB0
 #

@@ -1,11 +1,13 @@
 """bridge_node's parameters, in one table (pure Python: no rclpy, no pymavlink).
 
 The node declares them from `BRIDGE_NODE` (quad_common.node.declare); `config/bridge.yaml`
-and the parameter table in the package README are written from it, and
-test/test_parameters.py fails when they differ from what the table gives (run it with
-QUAD_WRITE_PARAMS=1 to rewrite them after changing the table).
+and the parameter table in the package README are written from it, by
+`shipped` (scripts/write_params.py rewrites them; test/test_parameters.py fails when they
+differ).
 """
-from quad_common.params import Param
+import pathlib
+
+from quad_common.params import markdown, Param, Shipped, yaml_text
 
 from .conversions import ARDUCOPTER_PLUS_MOTOR_FOR_ROTOR
 
@@ -88,7 +90,7 @@ BRIDGE_NODE = (
 
 YAML_HEADER = """bridge_node parameters (quad_mavlink_bridge), written from the table in
 quad_mavlink_bridge/parameters.py (edit it there, then rewrite this file with
-QUAD_WRITE_PARAMS=1 python -m pytest src/quad_mavlink_bridge/test). Use with:
+scripts/write_params.py). Use with:
   scripts/ros2run quad_mavlink_bridge bridge_node --ros-args \\
     --params-file src/quad_mavlink_bridge/config/bridge.yaml -p connection_url:=/dev/ttyUSB0
 
@@ -121,3 +123,13 @@ def problems(p):
     if sorted(rotor) != sorted(set(rotor)) or len(rotor) != 4 or min(rotor) < 1:
         out.append(('servo_to_rotor', 'servo_to_rotor must be 4 distinct servo numbers >= 1'))
     return out
+
+
+def shipped(pkg_dir):
+    """config/bridge.yaml and the README table of the package at pkg_dir (quad_common.params)."""
+    pkg = pathlib.Path(pkg_dir)
+    yaml = yaml_text('bridge_node', BRIDGE_NODE, YAML_HEADER)
+    return Shipped(((pkg / 'config' / 'bridge.yaml', yaml),),
+                   pkg / 'README.md',
+                   (('<!-- parameters: written from quad_mavlink_bridge/parameters.py -->\n',
+                     '<!-- end of parameters -->\n', markdown(BRIDGE_NODE)),))

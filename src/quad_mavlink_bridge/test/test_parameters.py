@@ -1,36 +1,19 @@
-"""bridge_node's parameter table is the single source of config/bridge.yaml and the README table.
-
-Run with QUAD_WRITE_PARAMS=1 to rewrite both files from the table after changing it.
-"""
-import os
+"""bridge_node's parameter table is the single source of config/bridge.yaml and the README table
+(scripts/write_params.py rewrites them)."""
 import pathlib
 
 import pytest
-from quad_common.params import check_block, defaults, markdown, yaml_text
+from quad_common.params import defaults, shipped_problems, WRITE_COMMAND
 
 from quad_mavlink_bridge.link import mavlink
 from quad_mavlink_bridge.parameters import (BRIDGE_NODE, MAV_COMP_ID_ONBOARD_COMPUTER,
-                                            problems, YAML_HEADER)
+                                            problems, shipped)
 
 PKG = pathlib.Path(__file__).resolve().parents[1]
-CONFIG = PKG / 'config' / 'bridge.yaml'
-README = PKG / 'README.md'
-BEGIN = '<!-- parameters: written from quad_mavlink_bridge/parameters.py -->\n'
-END = '<!-- end of parameters -->\n'
-WRITE = os.environ.get('QUAD_WRITE_PARAMS') == '1'
 
 
-def test_config_yaml_is_the_table():
-    want = yaml_text('bridge_node', BRIDGE_NODE, YAML_HEADER)
-    if WRITE:
-        CONFIG.write_text(want)
-    assert CONFIG.read_text() == want, \
-        'config/bridge.yaml differs from the table: QUAD_WRITE_PARAMS=1 rewrites it'
-
-
-def test_readme_table_is_the_table():
-    problem = check_block(README, BEGIN, END, markdown(BRIDGE_NODE), WRITE)
-    assert problem is None, problem + ' (QUAD_WRITE_PARAMS=1 rewrites it)'
+def test_config_yaml_and_readme_table_are_the_table():
+    assert shipped_problems(shipped(PKG)) == [], f'run {WRITE_COMMAND}'
 
 
 def test_table_is_consistent():

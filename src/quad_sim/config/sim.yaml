@@ -1,6 +1,5 @@
-# sim_node parameters, every one with its default and unit. Generated from
-# quad_sim/sim_params.py (python -m quad_sim.sim_params --yaml > config/sim.yaml); a unit test
-# keeps the two equal.
+# sim_node parameters, every one with its default and unit. Written from
+# quad_sim/sim_params.py by scripts/write_params.py; a unit test keeps the two equal.
 # Use: scripts/ros2run quad_sim sim_node --ros-args --params-file src/quad_sim/config/sim.yaml
 /sim_node:
   ros__parameters:

@@ -2,17 +2,17 @@
 which turns their values into the cores' configuration (vehicle, SimConfig, ImuNoise,
 CameraParams, scenario, runner.RunConfig).
 
-`config/sim.yaml` and the parameter table of the package README are generated from SIM_PARAMS
-(`python -m quad_sim.sim_params --yaml` / `--markdown`); a unit test compares them, so the
+`config/sim.yaml` and the parameter table of the package README are written from SIM_PARAMS
+by `shipped` (scripts/write_params.py rewrites them); a unit test compares them, so the
 defaults cannot drift apart.
 """
 from dataclasses import replace
 import os
-import sys
+import pathlib
 from typing import NamedTuple
 
 from quad_common import frames
-from quad_common.params import markdown, Param, yaml_text
+from quad_common.params import markdown, Param, Shipped, yaml_text
 from quad_sim.camera import CameraParams
 from quad_sim.params import load_vehicle, MotorParams, VehicleParams
 from quad_sim.pilot import load_scenario, Scenario
@@ -129,9 +129,8 @@ CHOICES = {'time_mode': ('realtime', 'lockstep', 'ardupilot'),
 LENGTHS = {'initial_position': 3, 'initial_rpy_deg': 3, 'camera_distortion': 5,
            'camera_mount_rpy_deg': 3, 'camera_mount_xyz': 3, 'room_bounds': 6}
 
-YAML_HEADER = """sim_node parameters, every one with its default and unit. Generated from
-quad_sim/sim_params.py (python -m quad_sim.sim_params --yaml > config/sim.yaml); a unit test
-keeps the two equal.
+YAML_HEADER = """sim_node parameters, every one with its default and unit. Written from
+quad_sim/sim_params.py by scripts/write_params.py; a unit test keeps the two equal.
 Use: scripts/ros2run quad_sim sim_node --ros-args --params-file src/quad_sim/config/sim.yaml"""
 
 
@@ -247,17 +246,10 @@ def build(values, config_dir):
                     if ardupilot else None)
 
 
-def main(argv=None):
-    argv = sys.argv[1:] if argv is None else argv
-    if argv == ['--yaml']:
-        sys.stdout.write(yaml_text(NODE, SIM_PARAMS, YAML_HEADER))
-    elif argv == ['--markdown']:
-        sys.stdout.write(markdown(SIM_PARAMS))
-    else:
-        print('usage: python -m quad_sim.sim_params --yaml | --markdown', file=sys.stderr)
-        return 2
-    return 0
-
-
-if __name__ == '__main__':
-    sys.exit(main())
+def shipped(pkg_dir):
+    """config/sim.yaml and the README table of the package at pkg_dir (quad_common.params)."""
+    pkg = pathlib.Path(pkg_dir)
+    return Shipped(((pkg / 'config' / 'sim.yaml', yaml_text(NODE, SIM_PARAMS, YAML_HEADER)),),
+                   pkg / 'README.md',
+                   (('<!-- sim_params table: generated, do not edit by hand -->\n',
+                     '<!-- end of sim_params table -->', markdown(SIM_PARAMS)),))

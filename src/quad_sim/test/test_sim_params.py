@@ -2,27 +2,17 @@
 import pathlib
 
 import pytest
-from quad_common.params import check_block, defaults, markdown, yaml_text
+from quad_common.params import defaults, shipped_problems, WRITE_COMMAND
 from quad_sim.camera import CameraParams
 from quad_sim.sensors import ImuNoise
-from quad_sim.sim_params import check, CHOICES, LENGTHS, NODE, SIM_PARAMS, YAML_HEADER
+from quad_sim.sim_params import check, CHOICES, LENGTHS, shipped, SIM_PARAMS
 from quad_sim.simulator import SimConfig
 
 PKG = pathlib.Path(__file__).resolve().parents[1]
-README_BEGIN = '<!-- sim_params table: generated, do not edit by hand -->\n'
-README_END = '<!-- end of sim_params table -->'
 
 
-def test_config_yaml_is_the_table():
-    shipped = (PKG / 'config' / 'sim.yaml').read_text()
-    assert shipped == yaml_text(NODE, SIM_PARAMS, YAML_HEADER), \
-        'regenerate: python -m quad_sim.sim_params --yaml > config/sim.yaml'
-
-
-def test_readme_table_is_the_table():
-    problem = check_block(PKG / 'README.md', README_BEGIN, README_END, markdown(SIM_PARAMS))
-    assert problem is None, \
-        problem + ' (regenerate the README table: python -m quad_sim.sim_params --markdown)'
+def test_config_yaml_and_readme_table_are_the_table():
+    assert shipped_problems(shipped(PKG)) == [], f'run {WRITE_COMMAND}'
 
 
 def test_names_unique_and_defaults_in_range():

@@ -1,5 +1,5 @@
 # camera_node parameters: written from quad_vslam/params.py (CAMERA_NODE) by
-# `python -m quad_vslam.params --write`; edit the table, not this file.
+# scripts/write_params.py; edit the table, not this file.
 /camera_node:
   ros__parameters:
     source: '0'  # device index or path, video file, or image folder

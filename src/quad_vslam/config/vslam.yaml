@@ -1,5 +1,5 @@
 # vslam_node parameters: written from quad_vslam/params.py (VSLAM_NODE) by
-# `python -m quad_vslam.params --write`; edit the table, not this file.
+# scripts/write_params.py; edit the table, not this file.
 /vslam_node:
   ros__parameters:
     max_features: 25  # features in the state at most [count]

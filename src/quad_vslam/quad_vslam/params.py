@@ -4,12 +4,12 @@ These tables are the single source of every default: `slam.VslamConfig` and
 `gyro_slam.GyroConfig` take their defaults from FILTER and GYRO, the nodes declare their
 parameters from VSLAM_NODE / CAMERA_NODE (quad_common.node.declare), and config/vslam.yaml,
 config/camera.yaml and the README's parameter tables are written from them
-(`python -m quad_vslam.params --write`); test/test_params.py checks that they are equal.
+by `shipped` (scripts/write_params.py rewrites them); test/test_params.py checks that they
+are equal.
 """
-import os
-import sys
+import pathlib
 
-from quad_common.params import defaults, markdown, Param, replace_block, yaml_text
+from quad_common.params import defaults, markdown, Param, Shipped, yaml_text
 
 # The filter (thesis ch. 4): node parameter name = slam.VslamConfig field.
 FILTER = (
@@ -150,52 +150,18 @@ NODE_DEFAULTS = defaults(NODE)
 
 
 # -- the shipped files, written from the tables ---------------------------------------------
-PKG = os.path.dirname(os.path.dirname(os.path.realpath(__file__)))   # the source tree
 _HEADER = ('{node} parameters: written from quad_vslam/params.py ({table}) by\n'
-           '`python -m quad_vslam.params --write`; edit the table, not this file.')
+           'scripts/write_params.py; edit the table, not this file.')
 FILES = {'vslam_node': ('config/vslam.yaml', 'VSLAM_NODE', VSLAM_NODE),
          'camera_node': ('config/camera.yaml', 'CAMERA_NODE', CAMERA_NODE)}
 
 
-def config_text(node):
-    """The text of the node's shipped parameter file."""
-    _, name, table = FILES[node]
-    return yaml_text(node, table, _HEADER.format(node=node, table=name))
-
-
-def _markers(node):
-    return f'<!-- params:{node} -->\n', f'<!-- /params:{node} -->'
-
-
-def readme_block(node):
-    """The README's parameter table of the node, with the markers around it."""
-    begin, end = _markers(node)
-    return begin + markdown(FILES[node][2]) + end
-
-
-def readme_with_tables(text):
-    """README text with every parameter block replaced by what the tables give."""
-    for node in FILES:
-        text, _ = replace_block(text, *_markers(node), markdown(FILES[node][2]))
-    return text
-
-
-def main(argv=None):
-    argv = sys.argv[1:] if argv is None else argv
-    if argv != ['--write']:
-        print('usage: python -m quad_vslam.params --write   (rewrites config/*.yaml and the '
-              "README's parameter tables of the source tree)", file=sys.stderr)
-        return 2
-    for node, (rel, _, _) in FILES.items():
-        with open(os.path.join(PKG, rel), 'w') as f:
-            f.write(config_text(node))
-    readme = os.path.join(PKG, 'README.md')
-    with open(readme) as f:
-        text = f.read()
-    with open(readme, 'w') as f:
-        f.write(readme_with_tables(text))
-    return 0
-
-
-if __name__ == '__main__':
-    sys.exit(main())
+def shipped(pkg_dir):
+    """config/*.yaml and the README tables of the package at pkg_dir (quad_common.params)."""
+    pkg = pathlib.Path(pkg_dir)
+    return Shipped(
+        tuple((pkg / rel, yaml_text(node, table, _HEADER.format(node=node, table=name)))
+              for node, (rel, name, table) in FILES.items()),
+        pkg / 'README.md',
+        tuple((f'<!-- params:{node} -->\n', f'<!-- /params:{node} -->', markdown(table))
+              for node, (_, _, table) in FILES.items()))

@@ -1,9 +1,10 @@
 """One parameter table per node: the config files, the README and the filter's defaults agree
-with quad_vslam.params (rewrite them with `python -m quad_vslam.params --write`)."""
+with quad_vslam.params (scripts/write_params.py rewrites the files)."""
 import dataclasses
 import os
 
 import numpy as np
+from quad_common.params import shipped_problems, WRITE_COMMAND
 from quad_vslam import gyro_slam
 from quad_vslam import params
 from quad_vslam import slam
@@ -12,24 +13,13 @@ import yaml
 PKG = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
-def _read(rel):
-    with open(os.path.join(PKG, rel)) as f:
-        return f.read()
-
-
-def test_shipped_config_files_are_the_tables():
+def test_shipped_config_files_and_readme_tables_are_the_tables():
+    shipped = params.shipped(PKG)
+    assert shipped_problems(shipped) == [], f'run {WRITE_COMMAND}'
     for node, (rel, _, table) in params.FILES.items():
-        text = _read(rel)
-        assert text == params.config_text(node), f'{rel}: run python -m quad_vslam.params --write'
-        assert yaml.safe_load(text) == {f'/{node}': {'ros__parameters':
-                                                     params.defaults(table)}}
-
-
-def test_readme_parameter_tables_are_the_tables():
-    text = _read('README.md')
-    for node in params.FILES:
-        assert params.readme_block(node) in text, 'run python -m quad_vslam.params --write'
-    assert params.readme_with_tables(text) == text
+        with open(os.path.join(PKG, rel)) as f:
+            assert yaml.safe_load(f) == {f'/{node}': {'ros__parameters':
+                                                      params.defaults(table)}}
 
 
 def test_filter_defaults_come_from_the_tables():
