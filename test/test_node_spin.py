@@ -12,6 +12,8 @@ import netns
 import pytest
 from quad_common import node as qnode
 import rclpy
+from rclpy.duration import Duration
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Imu
@@ -97,6 +99,52 @@ def test_spin_node_dispatches_messages_timers_and_services(tmp_path):
         s.thread.join(5.0)
         assert not s.thread.is_alive()          # `until` ended the spin
         assert not s.error
+
+
+def test_spin_node_takes_queued_messages_in_the_order_rclpy_does(tmp_path):
+    """The nodes' determinism rests on the order in which ready messages are taken: one per
+    ready subscription per wait, in the order the subscriptions were made (dcm_node makes
+    /imu/mag before /imu/data_raw for that). The same stream of a flight's three rates
+    (IMU every sample, magnetometer every 4th, camera every 6th), queued at two nodes with the
+    same subscriptions, is taken in exactly the same order by spin_node and by rclpy's
+    SingleThreadedExecutor."""
+    deep = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+    with RosGraph(tmp_path) as g:
+        orders, nodes = {}, {}
+        for name in ('spin_node', 'rclpy'):
+            node = rclpy.create_node(f'order_{name}', context=g.context)
+            order = orders[name] = []
+            for topic in ('ord_mag', 'ord_raw', 'ord_cam'):     # as a node makes them
+                node.create_subscription(
+                    Imu, topic, lambda m, topic=topic, order=order:
+                    order.append((topic, m.header.stamp.sec)), deep)
+            nodes[name] = node
+        topics = ('ord_raw', 'ord_mag', 'ord_cam')
+        pubs = {t: g.node.create_publisher(Imu, t, deep) for t in topics}
+        for pub in pubs.values():
+            assert g.wait_for_subscriber(pub, count=2, timeout=10.0)
+        sent = []
+        for k in range(120):       # a flight's publication order: IMU, then what is due
+            for topic, every in (('ord_raw', 1), ('ord_mag', 4), ('ord_cam', 6)):
+                if k % every == 0:
+                    pubs[topic].publish(_imu(k))
+                    sent.append((topic, k))
+        for pub in pubs.values():   # every sample is in both nodes' queues before they spin
+            assert pub.wait_for_all_acked(Duration(seconds=10))
+        qnode.spin_node(nodes['spin_node'], until=lambda: len(orders['spin_node']) == len(sent),
+                        timeout_sec=0.05)
+        ex = SingleThreadedExecutor(context=g.context)
+        ex.add_node(nodes['rclpy'])
+        deadline = time.monotonic() + 10.0
+        while len(orders['rclpy']) < len(sent) and time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.05)
+        ex.shutdown()
+        for node in nodes.values():
+            node.destroy_node()
+    assert sorted(orders['rclpy']) == sorted(sent)
+    assert orders['spin_node'] == orders['rclpy']
+    # one of each ready subscription per wait, in the order they were made: interleaved
+    assert orders['rclpy'][:3] == [('ord_mag', 0), ('ord_raw', 0), ('ord_cam', 0)]
 
 
 def test_spin_node_retries_a_failed_conversion_and_logs_it(tmp_path, monkeypatch):
