@@ -212,13 +212,13 @@ class GyroVslam(slam.Vslam):
     def align(self, q_map_body):
         """Make the current (newest IMU time) base_link attitude equal q_map_body."""
         q_map_body = quat.normalize(q_map_body)
-        q_cam = self._fast[1][3:7] if self._fast is not None else self.x[3:7]
+        q_cam = self._fast[1][gm.Q_SL] if self._fast is not None else self.x[gm.Q_SL]
         self.q_map_W = quat.mul(quat.mul(q_map_body, self.q_body_cam), quat.conj(q_cam))
 
     def pose_rate(self):
         """[ṙ, q̇] with the newest bias-corrected gyro rate (the ω slots hold the bias)."""
         w = (self.imu_w[-1] - self.x[gm.B_SL]) if self.imu_w else -self.x[gm.B_SL]
-        return slam._pose_rate(self.x[3:7], self.x[7:10], w)
+        return slam._pose_rate(self.x[gm.Q_SL], self.x[gm.V_SL], w)
 
     def gyro_bias_body(self):
         return self.R_cam_body.T @ self.x[gm.B_SL]
@@ -264,11 +264,11 @@ class GyroVslam(slam.Vslam):
         t, xc, Pcc = self._fast
         q = self._attitude_of(xc)
         Rm = quat.to_rotation(self.q_map_W)
-        Jq = 2.0 * quat.right_matrix(quat.conj(xc[3:7]))[1:]
+        Jq = 2.0 * quat.right_matrix(quat.conj(xc[gm.Q_SL]))[1:]
         C = Rm @ Jq @ Pcc[3:7, 3:7] @ Jq.T @ Rm.T
         b = self.R_cam_body.T @ xc[gm.B_SL]
         w_body = self.R_cam_body.T @ self.imu_w[-1] - b if self.imu_w else -b
-        return FastPose(t, q, w_body, 0.5 * (C + C.T), b, Rm @ xc[0:3])
+        return FastPose(t, q, w_body, 0.5 * (C + C.T), b, Rm @ xc[gm.R_SL])
 
     # -- frames ----------------------------------------------------------------------------
     def feed_frame(self, t, image, debug=False):
@@ -306,7 +306,7 @@ class GyroVslam(slam.Vslam):
 
     # -- internals -------------------------------------------------------------------------
     def _attitude_of(self, xc):
-        q_map_cam = quat.mul(self.q_map_W, xc[3:7])
+        q_map_cam = quat.mul(self.q_map_W, xc[gm.Q_SL])
         return quat.normalize(quat.mul(q_map_cam, quat.conj(self.q_body_cam)))
 
     def _segments(self, ta, tb):

@@ -17,6 +17,7 @@ R_SL = slice(0, 3)
 Q_SL = slice(3, 7)
 V_SL = slice(7, 10)
 W_SL = slice(10, 13)
+MOTION_SL = slice(7, 13)    # v and ω (the gyro model: v and the gyro bias, gyro_motion.B_SL)
 CAM_DIM = 13
 
 

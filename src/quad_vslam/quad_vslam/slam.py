@@ -88,8 +88,8 @@ class VslamConfig:
 def _pose_rate(q, v, w):
     """[ṙ, q̇] (7) of a camera moving at v (world) and turning at ω (camera frame)."""
     out = np.empty(7)
-    out[:3] = v
-    out[3:7] = 0.5 * quat.mul(q, np.array([0.0, w[0], w[1], w[2]]))
+    out[mm.R_SL] = v
+    out[mm.Q_SL] = 0.5 * quat.mul(q, np.array([0.0, w[0], w[1], w[2]]))
     return out
 
 
@@ -265,17 +265,17 @@ class Vslam:
     def _motion_prior(self):
         """Constant velocity: v and ω unknown, at zero with the initial stds."""
         c = self.cfg
-        self.x[7:13] = 2.2e-16
-        self.P[7:13, :] = 0.0
-        self.P[:, 7:13] = 0.0
-        self.P[7:13, 7:13] = np.diag(np.concatenate([np.full(3, c.init_v_std ** 2),
-                                                     np.full(3, c.init_w_std ** 2)]))
+        self.x[mm.MOTION_SL] = 2.2e-16
+        self.P[mm.MOTION_SL, :] = 0.0
+        self.P[:, mm.MOTION_SL] = 0.0
+        self.P[mm.MOTION_SL, mm.MOTION_SL] = np.diag(np.concatenate(
+            [np.full(3, c.init_v_std ** 2), np.full(3, c.init_w_std ** 2)]))
 
     def align(self, q_map_body):
         """Make the current base_link attitude equal q_map_body (the thesis's keyboard step)."""
         q_map_body = quat.normalize(q_map_body)
         self.q_map_W = quat.mul(quat.mul(q_map_body, self.q_body_cam),
-                                quat.conj(self.x[3:7]))
+                                quat.conj(self.x[mm.Q_SL]))
 
     def realign(self, q_then, q_map_body):
         """Rotate the map frame so that q_then, an attitude this filter reported earlier,
@@ -287,16 +287,16 @@ class Vslam:
 
     def attitude(self):
         """q_map_body (w-first) of the current state."""
-        q_map_cam = quat.mul(self.q_map_W, self.x[3:7])
+        q_map_cam = quat.mul(self.q_map_W, self.x[mm.Q_SL])
         return quat.normalize(quat.mul(q_map_cam, quat.conj(self.q_body_cam)))
 
     def position(self):
-        return quat.to_rotation(self.q_map_W) @ self.x[0:3]
+        return quat.to_rotation(self.q_map_W) @ self.x[mm.R_SL]
 
     def pose_covariance(self):
         """6×6 covariance: position (map) and small-angle attitude error (map frame) [rad²]."""
         Rm = quat.to_rotation(self.q_map_W)
-        q = self.x[3:7]
+        q = self.x[mm.Q_SL]
         # δθ_W = 2 vec(q_true ⊗ q⁻¹) → ∂δθ_W/∂q = 2 · rows 1..3 of M_R(q*)
         Jq = 2.0 * quat.right_matrix(quat.conj(q))[1:]
         J = np.zeros((6, 7))
@@ -505,8 +505,8 @@ class Vslam:
     # -- internals -------------------------------------------------------------------------
     def predict_measurements(self):
         """Predictions for every feature: uv (N×2), valid, H_cam (N×2×13), list of H_feat."""
-        r = self.x[0:3]
-        q = self.x[3:7]
+        r = self.x[mm.R_SL]
+        q = self.x[mm.Q_SL]
         n = len(self.feats)
         uv = np.zeros((n, 2))
         valid = np.zeros(n, dtype=bool)
@@ -566,14 +566,14 @@ class Vslam:
     def pose_rate(self):
         """d/dt of the pose slots [r, q] (7) under the motion model (constant velocity:
         ṙ = v, q̇ = ½ q ⊗ (0, ω))."""
-        return _pose_rate(self.x[3:7], self.x[7:10], self.x[10:13])
+        return _pose_rate(self.x[mm.Q_SL], self.x[mm.V_SL], self.x[mm.W_SL])
 
     def _templates(self, feats):
         """Search templates, warped by the predicted rotation since first sight if needed."""
         c = self.cfg
         if not c.patch_warp:
             return [f.patch for f in feats]
-        Rcw = quat.to_rotation(self.x[3:7]).T
+        Rcw = quat.to_rotation(self.x[mm.Q_SL]).T
         rays = np.stack([f.rays0 for f in feats]) @ Rcw.T        # (K, 3, 3) camera frame
         uv, _ = self.camera.project(rays.reshape(-1, 3))
         uv = uv.reshape(-1, 3, 2)
@@ -663,12 +663,12 @@ class Vslam:
         return True
 
     def _normalize_quaternion(self):
-        q = self.x[3:7]
+        q = self.x[mm.Q_SL]
         J = quat.normalize_jacobian(q)
-        self.x[3:7] = q / np.linalg.norm(q)
+        self.x[mm.Q_SL] = q / np.linalg.norm(q)
         P = self.P
-        P[3:7, :] = J @ P[3:7, :]
-        P[:, 3:7] = P[:, 3:7] @ J.T
+        P[mm.Q_SL, :] = J @ P[mm.Q_SL, :]
+        P[:, mm.Q_SL] = P[:, mm.Q_SL] @ J.T
 
     def _reindex(self):
         off = mm.CAM_DIM
@@ -688,7 +688,7 @@ class Vslam:
         self._reindex()
 
     def _convert_linear_features(self):
-        r = self.x[0:3]
+        r = self.x[mm.R_SL]
         for f in list(self.feats):
             if f.kind:
                 continue
@@ -819,8 +819,8 @@ class Vslam:
         # rays through the centre and ±2 px offsets, for the warp prediction
         pix = np.array([uv, uv + [2.0, 0.0], uv + [0.0, 2.0]])
         hs, Jh = self.camera.ray(pix, jacobian=True)
-        r = self.x[0:3].copy()
-        q = self.x[3:7].copy()
+        r = self.x[mm.R_SL].copy()
+        q = self.x[mm.Q_SL].copy()
         y, dy_dr, dy_dq, dy_dh = feat.init_from_ray(r, q, hs[0], c.rho0)
         J_cam = np.zeros((6, mm.CAM_DIM))
         J_cam[:, 0:3] = dy_dr
