@@ -25,6 +25,7 @@ setup(
             'camera_node = quad_vslam.camera_node:main',
             'vslam_node = quad_vslam.vslam_node:main',
             'image_compress = quad_vslam.image_compress:main',
+            'calibrate = quad_vslam.calibrate:main',
         ],
     },
 )

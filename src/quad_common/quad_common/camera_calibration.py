@@ -10,8 +10,9 @@
     projection_matrix: {rows: 3, cols: 4, data: [...]}           # optional, default [K | 0]
 
 `load(path)` / `parse(text)` give a `CameraCalibration`; anything else raises
-`CalibrationError` with a one-line reason (naming the file for `load`). `camera_info()`
-gives the fields of a sensor_msgs/CameraInfo.
+`CalibrationError` with a one-line reason (naming the file for `load`). `dump(cal)` writes
+the same format (what ROS's camera_calibration writes). `camera_info()` gives the fields of a
+sensor_msgs/CameraInfo.
 """
 from dataclasses import dataclass, field
 
@@ -143,3 +144,21 @@ def load(path):
         return parse(text)
     except CalibrationError as e:
         raise CalibrationError(f'{path}: {e}') from None
+
+
+def _yaml_matrix(m, rows, cols):
+    data = ', '.join(repr(float(v)) for v in np.ravel(m))
+    return f'  rows: {rows}\n  cols: {cols}\n  data: [{data}]\n'
+
+
+def dump(cal):
+    """The camera_calibration YAML text of a CameraCalibration (parse(dump(cal)) == cal)."""
+    _check(cal)
+    return (f'image_width: {int(cal.width)}\n'
+            f'image_height: {int(cal.height)}\n'
+            f'camera_name: {cal.camera_name or "camera"}\n'
+            'camera_matrix:\n' + _yaml_matrix(cal.K, 3, 3) +
+            f'distortion_model: {cal.distortion_model}\n'
+            'distortion_coefficients:\n' + _yaml_matrix(cal.D, 1, np.size(cal.D)) +
+            'rectification_matrix:\n' + _yaml_matrix(cal.R, 3, 3) +
+            'projection_matrix:\n' + _yaml_matrix(cal.P, 3, 4))

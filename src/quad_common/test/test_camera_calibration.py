@@ -80,3 +80,17 @@ def test_unreadable_files(tmp_path):
     (tmp_path / 'bin.yaml').write_bytes(b'\xff\xfe\x00\x01')
     with pytest.raises(cc.CalibrationError, match='not a text file'):
         cc.load(tmp_path / 'bin.yaml')
+
+
+def test_dump_writes_what_parse_reads():
+    cal = cc.from_intrinsics(640, 480, 532.8, 532.9, 342.5, 233.9,
+                             (-0.28, 0.025, 0.0012, -0.00014, 0.16), 'left')
+    back = cc.parse(cc.dump(cal))
+    assert (back.width, back.height, back.camera_name, back.distortion_model) == \
+        (640, 480, 'left', 'plumb_bob')
+    for a in ('K', 'D', 'R', 'P'):
+        np.testing.assert_array_equal(getattr(back, a), getattr(cal, a))
+    rp = cc.CameraCalibration(320, 240, cal.K, np.arange(8) * 0.01, 'rational_polynomial')
+    np.testing.assert_array_equal(cc.parse(cc.dump(rp)).D, rp.D)
+    with pytest.raises(cc.CalibrationError, match='needs 5 distortion coefficients'):
+        cc.dump(cc.CameraCalibration(640, 480, cal.K, np.zeros(4)))
