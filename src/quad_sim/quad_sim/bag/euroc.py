@@ -315,19 +315,20 @@ def check_rotation(R, what='rotation'):
     return R
 
 
-def parse_rotation(text):
-    """R_flu_imu of a preset name (euroc, identity) or 9 numbers, row-major."""
+def parse_rotation(text, presets=IMU_ROTATIONS, option='--imu-rotation'):
+    """A rotation of a preset name (default: R_flu_imu, euroc or identity) or 9 numbers,
+    row-major; `option` names the argument in the error."""
     key = str(text).strip().lower()
-    if key in IMU_ROTATIONS:
-        return IMU_ROTATIONS[key].copy()
+    if key in presets:
+        return presets[key].copy()
     try:
         vals = [float(v) for v in key.replace(',', ' ').replace(';', ' ').split()]
     except ValueError:
         vals = []
     if len(vals) != 9:
-        raise DatasetError(f'--imu-rotation {text!r}: give a preset ({", ".join(IMU_ROTATIONS)})'
-                           ' or 9 numbers, row-major')
-    return check_rotation(np.array(vals).reshape(3, 3), f'--imu-rotation {text!r}')
+        raise DatasetError(f'{option} {text!r}: give a preset ({", ".join(presets)}) or 9 '
+                           'numbers, row-major')
+    return check_rotation(np.array(vals).reshape(3, 3), f'{option} {text!r}')
 
 
 def rotate_vectors(R, v):

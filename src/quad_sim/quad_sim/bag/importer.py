@@ -29,7 +29,7 @@ from . import euroc
 from . import messages
 from . import tum_import
 from .common import BagError
-from .messages import ORDER, TOPIC_IMAGE, TOPIC_IMU, TOPIC_INFO, TOPIC_TRUTH
+from .messages import bag_events, bag_topics, TOPIC_IMAGE, TOPIC_IMU, TOPIC_INFO
 
 # experiments/replay.yaml, plus the mount (scripts/replay.sh --params FILE replaces it).
 PARAMS_TEMPLATE = """\
@@ -91,24 +91,14 @@ class Conversion:
 
     def events(self):
         """(ns, topic, index) of every message, in bag order."""
-        ev = [(int(self.ds.imu.ns[i]), ORDER[TOPIC_IMU], TOPIC_IMU, i) for i in self.imu_idx]
-        for i in self.image_idx:
-            ns = int(self.ds.image_ns[i])
-            ev.append((ns, ORDER[TOPIC_INFO], TOPIC_INFO, i))
-            ev.append((ns, ORDER[TOPIC_IMAGE], TOPIC_IMAGE, i))
-        if self.ds.truth is not None:
-            ev += [(int(self.ds.truth.ns[i]), ORDER[TOPIC_TRUTH], TOPIC_TRUTH, i)
-                   for i in self.truth_idx]
-        ev.sort()
-        return [(ns, topic, i) for ns, _, topic, i in ev]
+        truth = self.ds.truth
+        return bag_events(((self.ds.imu.ns[i], i) for i in self.imu_idx),
+                          ((self.ds.image_ns[i], i) for i in self.image_idx),
+                          ((truth.ns[i], i) for i in self.truth_idx) if truth is not None
+                          else ())
 
     def topics(self):
-        out = [TOPIC_IMU] if len(self.imu_idx) else []
-        if len(self.image_idx):
-            out += [TOPIC_INFO, TOPIC_IMAGE]
-        if len(self.truth_idx):
-            out.append(TOPIC_TRUTH)
-        return out
+        return bag_topics(len(self.imu_idx), len(self.image_idx), len(self.truth_idx))
 
 
 def write_bag(conv, out, storage='mcap', compress=False, progress=True):

@@ -100,6 +100,25 @@ class Messages:
         return self.store.serialize_cdr(msg, msg.__msgtype__)
 
 
+def bag_events(imu, images, truth):
+    """(ns, topic, index) of every message of an imported recording, in bag order (stamp,
+    then ORDER), from (ns, index) pairs of each stream; an image gives its camera_info and
+    the image, both at its stamp."""
+    ev = [(int(ns), ORDER[TOPIC_IMU], TOPIC_IMU, i) for ns, i in imu]
+    for ns, i in images:
+        ev.append((int(ns), ORDER[TOPIC_INFO], TOPIC_INFO, i))
+        ev.append((int(ns), ORDER[TOPIC_IMAGE], TOPIC_IMAGE, i))
+    ev += [(int(ns), ORDER[TOPIC_TRUTH], TOPIC_TRUTH, i) for ns, i in truth]
+    ev.sort()
+    return [(ns, topic, i) for ns, _, topic, i in ev]
+
+
+def bag_topics(imu, images, truth):
+    """The topics written for the streams that have messages."""
+    return (([TOPIC_IMU] if imu else []) + ([TOPIC_INFO, TOPIC_IMAGE] if images else [])
+            + ([TOPIC_TRUTH] if truth else []))
+
+
 def quat_of(o):
     """w-first quaternion of a (rosbags or rclpy) geometry_msgs/Quaternion."""
     return from_xyzw((o.x, o.y, o.z, o.w))

@@ -23,7 +23,7 @@ from quad_common import rotations as rot
 
 from . import euroc, messages
 from .common import BagError
-from .messages import ORDER, TOPIC_IMAGE, TOPIC_IMU, TOPIC_INFO, TOPIC_TRUTH
+from .messages import bag_events, bag_topics, TOPIC_IMAGE, TOPIC_IMU, TOPIC_INFO
 
 ACCEL_ROTATIONS = {'kinect': tum.R_CAM_ACCEL_KINECT, 'identity': np.eye(3)}
 UP_OK_DEG = 20.0        # median angle of the specific force to map up for "up: ok"
@@ -35,17 +35,7 @@ def is_tum_folder(path):
 
 def parse_accel_rotation(text):
     """R_cam_accel of a preset name (kinect, identity) or 9 numbers, row-major."""
-    key = str(text).strip().lower()
-    if key in ACCEL_ROTATIONS:
-        return ACCEL_ROTATIONS[key].copy()
-    try:
-        vals = [float(v) for v in key.replace(',', ' ').replace(';', ' ').split()]
-    except ValueError:
-        vals = []
-    if len(vals) != 9:
-        raise BagError(f'--accel-rotation {text!r}: give a preset ({", ".join(ACCEL_ROTATIONS)})'
-                       ' or 9 numbers, row-major')
-    return euroc.check_rotation(np.array(vals).reshape(3, 3), f'--accel-rotation {text!r}')
+    return euroc.parse_rotation(text, ACCEL_ROTATIONS, '--accel-rotation')
 
 
 def parse_numbers(text, counts, what):
@@ -223,23 +213,12 @@ class TumConversion:
     # -- what is written -------------------------------------------------------------------
     def events(self):
         """(ns, topic, index) of every message, in bag order."""
-        ev = [(int(ns), ORDER[TOPIC_IMU], TOPIC_IMU, k) for k, ns in enumerate(self.imu_ns)]
-        for i in self.image_idx:
-            ns = int(self.seq.frame_ns[i])
-            ev.append((ns, ORDER[TOPIC_INFO], TOPIC_INFO, i))
-            ev.append((ns, ORDER[TOPIC_IMAGE], TOPIC_IMAGE, i))
-        ev += [(int(self.seq.truth_ns[i]), ORDER[TOPIC_TRUTH], TOPIC_TRUTH, i)
-               for i in self.truth_idx]
-        ev.sort()
-        return [(ns, topic, i) for ns, _, topic, i in ev]
+        return bag_events(((ns, k) for k, ns in enumerate(self.imu_ns)),
+                          ((self.seq.frame_ns[i], i) for i in self.image_idx),
+                          ((self.seq.truth_ns[i], i) for i in self.truth_idx))
 
     def topics(self):
-        out = [TOPIC_IMU] if len(self.imu_ns) else []
-        if len(self.image_idx):
-            out += [TOPIC_INFO, TOPIC_IMAGE]
-        if len(self.truth_idx):
-            out.append(TOPIC_TRUTH)
-        return out
+        return bag_topics(len(self.imu_ns), len(self.image_idx), len(self.truth_idx))
 
     def image(self, i):
         return load_image(self.seq.frame_paths[i], self.size)
