@@ -82,7 +82,7 @@ class ControllerNode(Node):
         self.status_slot = None      # stamp // status period of the last step's status
         self.idle_ticks = 0          # status timer calls since the last control step
         self.last_stamp = None       # latest raw sample received
-        self.last_step_stamp = self.last_step_ns = None     # latest sample stepped
+        self.last_step_stamp = None  # latest sample stepped (its ns: self.sync.last_ns)
 
         # reliable with 0.5 s of history: a slow recorder loses no command
         self.pub_cmd = self.create_publisher(MotorCommand, '/motors/command', reliable(100))
@@ -130,9 +130,9 @@ class ControllerNode(Node):
             self.warn_once(*problem)
             return
         t, ns = stamp_to_s(msg.header.stamp), stamp_ns(msg.header.stamp)
-        if ns == 0 and self.last_step_ns is not None:
+        if ns == 0 and self.sync.last_ns is not None:
             self.warn_once('rc:stamp', '/rc/in: zero stamp; using the latest IMU stamp')
-            t, ns = stamp_to_s(self.last_step_stamp), self.last_step_ns
+            t, ns = stamp_to_s(self.last_step_stamp), self.sync.last_ns
         self.rc.add(ns, Stamped(t, ch))
 
     def on_imu(self, msg: Imu):
@@ -202,7 +202,7 @@ class ControllerNode(Node):
     def step(self, msg: Imu):
         """One control step for a (checked) raw sample; publishes its MotorCommand."""
         ns = stamp_ns(msg.header.stamp)
-        self.last_step_stamp, self.last_step_ns = msg.header.stamp, ns
+        self.last_step_stamp = msg.header.stamp
         self.sync.stepped(ns)
         self.idle_ticks = 0
         d = self.sup.step(stamp_to_s(msg.header.stamp), self.rc.before(ns), self.sync.att,

@@ -86,17 +86,18 @@ def detect(image, board):
 
 
 def views_of_images(named_images, board):
-    """Views of the board in (name, mono8 image) pairs; (views, names without a board).
-    Raises CalibrationInputError for images of different sizes."""
+    """Views of the board in (name, mono8 image) or (name, image, corners already found)
+    items; (views, names without a board). Raises CalibrationInputError for images of
+    different sizes."""
     views, missed, sizes = [], [], {}
-    for name, image in named_images:
+    for name, image, *found in named_images:
         size = (image.shape[1], image.shape[0])
         sizes.setdefault(size, name)
         if len(sizes) > 1:
             (s0, n0), (s1, n1) = list(sizes.items())[:2]
             raise CalibrationInputError(f'images of different sizes: {n0} is {s0[0]}x{s0[1]}, '
                                         f'{n1} is {s1[0]}x{s1[1]}')
-        corners = detect(image, board)
+        corners = found[0] if found else detect(image, board)
         if corners is None:
             missed.append(name)
         else:
@@ -203,7 +204,8 @@ def _folder_images(path):
 
 
 def _stream_images(spec, every, views_wanted, board, log):
-    """Frames of a video file or device; from a device only frames where the board moved."""
+    """Frames of a video file or device; from a device only frames where the board moved,
+    with their corners."""
     try:
         src = frame_source.open_source(spec)
     except frame_source.SourceError as e:
@@ -229,7 +231,9 @@ def _stream_images(spec, every, views_wanted, board, log):
                 last = corners
                 kept += 1
                 log(f'view {kept}/{views_wanted}')
-            yield f'frame {k}', image
+                yield f'frame {k}', image, corners
+            else:
+                yield f'frame {k}', image
     except KeyboardInterrupt:
         pass
     finally:

@@ -158,3 +158,29 @@ def test_bad_input_gets_one_clear_error(tmp_path, capsys):
     with pytest.raises(cal.CalibrationInputError, match='at least 6 needed'):
         cal.calibrate(few, BOARD, 0.02)
     assert not (tmp_path / 'x.yaml').exists()
+
+
+def test_a_device_keeps_the_views_where_the_board_moved(monkeypatch):
+    """A camera device (here a stand-in giving each real view twice): a frame whose board has
+    not moved since the last kept view is not kept again, and --views ends the collection."""
+    if not os.path.isdir(DATA):
+        pytest.skip('no shared chessboard data')
+    files = sorted(f for f in os.listdir(DATA) if f.startswith('left'))
+    frames = [cv2.imread(os.path.join(DATA, f)) for f in files for _ in range(2)]
+
+    class Device:
+        is_device = True
+
+        def read(self):
+            return frames.pop(0) if frames else None
+
+        def release(self):
+            pass
+
+    monkeypatch.setattr(cal.frame_source, 'open_source', lambda spec: Device())
+    items = list(cal.images_of('/dev/video9', views_wanted=8, board=BOARD, log=lambda s: None))
+    assert len(items) == 8 and all(len(it) == 3 for it in items)    # kept, corners found
+    assert len({it[0] for it in items}) == 8
+    assert all(int(it[0].split()[1]) % 2 == 1 for it in items)     # the first of each pair
+    views, missed = cal.views_of_images(items, BOARD)
+    assert len(views) == 8 and not missed
